@@ -1,0 +1,109 @@
+"""The Python API: ``load_scenario`` and ``simulate``."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .engine import Outcome, Trace, run
+from .scenario import Scenario, load_scenario  # noqa: F401  (re-exported)
+
+
+@dataclass
+class SimulationResult:
+    """Per-candidate results of :func:`simulate`, every array shape (B,).
+
+    Attributes
+    ----------
+    design : ndarray, shape (B, n_design)
+        The raw design vectors simulated.
+    settling_time : ndarray
+        Seconds; ``nan`` where the run failed or never settled.
+    feasible : ndarray of bool
+        No failure check fired.
+    failure : list of (str or None)
+        The reason of the first failure (``"agent collision"``, ``"obstacle hit"``,
+        ``"non-finite state"``) or ``None``.
+    settled : ndarray of bool
+    min_agent_distance, min_obstacle_distance : ndarray
+        Closest agent pair (m) and closest approach to an obstacle surface (m).
+    metrics : dict of str to ndarray
+        Every metric by name (the four above included).
+    steps : ndarray of int
+        Observed steps before the run stopped.
+    duration : ndarray
+        Simulated time before the run stopped, s.
+    traces : list of Trace or None
+        Trajectories, when requested.
+    """
+
+    design: np.ndarray
+    metrics: dict[str, np.ndarray]
+    feasible: np.ndarray
+    failure: list
+    settled: np.ndarray
+    steps: np.ndarray
+    duration: np.ndarray
+    traces: list[Trace] | None = None
+    units: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def settling_time(self) -> np.ndarray:
+        return self.metrics["settling_time"]
+
+    @property
+    def min_agent_distance(self) -> np.ndarray:
+        return self.metrics["min_agent_distance"]
+
+    @property
+    def min_obstacle_distance(self) -> np.ndarray:
+        return self.metrics["min_obstacle_distance"]
+
+    def __len__(self) -> int:
+        return len(self.feasible)
+
+    def row(self, i: int) -> dict[str, Any]:
+        """Candidate ``i`` as plain Python values (JSON-ready; ``nan`` becomes ``None``)."""
+        out: dict[str, Any] = {"design": [float(x) for x in self.design[i]]}
+        for name, values in self.metrics.items():
+            out[name] = _scalar(values[i])
+        out.update(feasible=bool(self.feasible[i]), failure=self.failure[i],
+                   settled=bool(self.settled[i]), steps=int(self.steps[i]),
+                   duration=_scalar(self.duration[i]))
+        return out
+
+
+def _scalar(value) -> float | None:
+    value = float(value)
+    return None if np.isnan(value) else value
+
+
+def simulate(scenario: Scenario, design=None, record: bool = False) -> SimulationResult:
+    """Simulate one or many design vectors on a scenario in one batched pass.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        From :func:`load_scenario`.
+    design : array_like, shape (n_design,) or (B, n_design), optional
+        Raw design vectors; ``None`` simulates the scenario's initial point.
+    record : bool
+        Keep the trajectories (``result.traces``).
+
+    Returns
+    -------
+    SimulationResult
+
+    Raises
+    ------
+    DesignError
+        Wrong number of values, or a value outside its parameter's domain.
+    """
+    batch = scenario.design.as_batch(design)
+    outcome: Outcome = run(scenario.model, scenario.candidate_params(batch), record=record)
+    feasible = np.array([f is None for f in outcome.failure])
+    units = {m.result_name: m.unit for m in scenario.model.all_metrics}
+    return SimulationResult(batch, outcome.metrics, feasible, outcome.failure, outcome.settled,
+                            outcome.steps, outcome.steps * scenario.model.dt, outcome.traces, units)

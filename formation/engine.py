@@ -1,0 +1,355 @@
+"""The batched simulation engine.
+
+Simulates a batch of candidates (one per design vector) in one vectorised pass
+over arrays shaped ``(B, A, D)``. Each candidate stops on its own the moment
+its outcome is known (a failure check fires, or the settling metric says it
+has settled); finished candidates are removed from the arrays (active-set
+compaction) so they stop costing work. Every operation is elementwise or
+reduces over agents only, so a candidate's numbers do not depend on which
+other candidates share its batch: batch results equal one-by-one results
+exactly.
+
+This module knows numpy arrays and the abstract interfaces, nothing else: no
+YAML, no click, no optimiser.
+
+Step orders
+-----------
+``paper``
+    The order in which the paper's numbers were computed. The command at step
+    0 is zero. At step ``k``: propagate with ``u_k``; choose the mode from the
+    state at ``k+1`` and compute ``u_{k+1}``; then run failure checks and
+    metrics on the state at ``k``, with the mode just chosen.
+``standard``
+    At step ``k``: choose the mode and compute ``u_k`` from the state at
+    ``k``; run checks and metrics on that state; propagate.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, Leader, Limits,
+                         Metric, Obstacle, SettlingMetric, StepContext)
+
+ORDERS = ("paper", "standard")
+
+
+@dataclass
+class Model:
+    """A fully built closed loop, ready to simulate.
+
+    Attributes
+    ----------
+    terms : dict of str to ControllerTerm
+        Summed in this order.
+    initial_positions, initial_velocities : ndarray, shape (A, D) or (B, A, D)
+    dt : float
+        Step in s.
+    steps : int
+        Maximum number of observed steps (horizon / dt).
+    order : str
+        One of :data:`ORDERS`.
+    """
+
+    dynamics: Dynamics
+    terms: dict[str, ControllerTerm]
+    schedule: GainSchedule
+    leader: Leader
+    obstacles: list[Obstacle]
+    limits: Limits
+    checks: list[FailureCheck]
+    settling: SettlingMetric
+    metrics: list[Metric]
+    initial_positions: np.ndarray
+    initial_velocities: np.ndarray
+    dt: float
+    steps: int
+    order: str = "standard"
+
+    @property
+    def all_metrics(self) -> list[Metric]:
+        return [self.settling, *self.metrics]
+
+
+@dataclass
+class CandidateParams:
+    """Per-candidate values of every tunable parameter and gain.
+
+    Attributes
+    ----------
+    components : dict of str to dict of str to ndarray (B,)
+        Tunable parameters by component key (``"schedule"``, ``"terms.<id>"``,
+        ``"metrics.<result_name>"``).
+    gains : dict of str to dict of str to ndarray (B, n_modes)
+        Gains by term id and gain name, one column per schedule mode.
+    """
+
+    components: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+    gains: dict[str, dict[str, np.ndarray]] = field(default_factory=dict)
+
+    @property
+    def batch(self) -> int:
+        for table in (*self.components.values(), *self.gains.values()):
+            for values in table.values():
+                return len(values)
+        raise ValueError("CandidateParams holds no arrays; give at least one gain")
+
+    def subset(self, keep: np.ndarray) -> "CandidateParams":
+        return CandidateParams(
+            {key: {n: a[keep] for n, a in table.items()} for key, table in self.components.items()},
+            {key: {n: a[keep] for n, a in table.items()} for key, table in self.gains.items()},
+        )
+
+    def for_component(self, key: str) -> dict[str, np.ndarray]:
+        return self.components.get(key, {})
+
+
+@dataclass
+class Trace:
+    """One candidate's recorded run, one row per observed step.
+
+    Attributes
+    ----------
+    time : ndarray, shape (T,)
+    positions, velocities, acceleration : ndarray, shape (T, A, D)
+    leader_position, leader_velocity : ndarray, shape (T, D)
+    mode : ndarray of int, shape (T,)
+    error : ndarray, shape (T,)
+        The settling metric's error signal.
+    """
+
+    time: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    acceleration: np.ndarray
+    leader_position: np.ndarray
+    leader_velocity: np.ndarray
+    mode: np.ndarray
+    error: np.ndarray
+
+
+@dataclass
+class Outcome:
+    """Per-candidate results of one engine run, every array shape (B,).
+
+    Attributes
+    ----------
+    metrics : dict of str to ndarray
+        Each metric's value by its ``result_name``; the settling metric's is
+        ``nan`` where the run failed or never settled.
+    settled : ndarray of bool
+    failure : list of (str or None)
+        The first failure check that fired, by its ``reason``.
+    steps : ndarray of int
+        Observed steps before the run stopped.
+    traces : list of Trace, or None
+    """
+
+    metrics: dict[str, np.ndarray]
+    settled: np.ndarray
+    failure: list
+    steps: np.ndarray
+    traces: list | None = None
+
+
+def _broadcast_initial(values: np.ndarray, batch: int) -> np.ndarray:
+    values = np.asarray(values, dtype=np.float64)
+    if values.ndim == 2:
+        return np.repeat(values[None], batch, axis=0)
+    return values.copy()
+
+
+class _Run:
+    """Mutable state of one batched run; an implementation detail of :func:`run`."""
+
+    def __init__(self, model: Model, params: CandidateParams, record: bool):
+        self.model = model
+        self.params = params
+        batch = params.batch
+        self.alive = np.arange(batch)
+        self.positions = _broadcast_initial(model.initial_positions, batch)
+        self.velocities = _broadcast_initial(model.initial_velocities, batch)
+        self.acceleration = np.zeros_like(self.positions)
+        self.saturated = np.zeros(self.positions.shape[:2], dtype=bool)
+        self.schedule_state = model.schedule.init_state(batch)
+        self.metric_states = [m.init_state(batch) for m in model.all_metrics]
+        self.passed = np.zeros(len(model.obstacles), dtype=bool)
+        self.radii = np.array([o.radius for o in model.obstacles], dtype=np.float64)
+        self.final_metrics = {m.result_name: np.full(batch, np.nan) for m in model.all_metrics}
+        self.settled = np.zeros(batch, dtype=bool)
+        self.failure: list = [None] * batch
+        self.steps = np.zeros(batch, dtype=np.int64)
+        self.record = [] if record else None
+
+    # -- one step's pieces -------------------------------------------------
+    def context(self, step: int, positions: np.ndarray, velocities: np.ndarray) -> StepContext:
+        model, batch = self.model, positions.shape[0]
+        t = step * model.dt
+        leader_r, leader_v = model.leader.state(t, 1)
+        leader_r = np.broadcast_to(leader_r, (batch, leader_r.shape[-1]))
+        leader_v = np.broadcast_to(leader_v, (batch, leader_v.shape[-1]))
+        dims = positions.shape
+        if model.obstacles:
+            measured = [o.measure(positions) for o in model.obstacles]
+            distance = np.stack([m[0] for m in measured], axis=1)
+            direction = np.stack([m[1] for m in measured], axis=1)
+            leader_distance = np.min([o.measure(leader_r[:1, None, :])[0][0, 0]
+                                      for o in model.obstacles])
+            for i, obstacle in enumerate(model.obstacles):
+                if not self.passed[i]:
+                    self.passed[i] = bool(obstacle.passed(leader_r[:1], leader_v[:1])[0])
+        else:
+            distance = np.zeros((batch, 0, dims[1]))
+            direction = np.zeros((batch, 0, dims[1], dims[2]))
+            leader_distance = np.inf
+        return StepContext(step, t, positions, velocities, leader_r, leader_v, distance, direction,
+                           self.radii, np.full(batch, leader_distance),
+                           np.full(batch, bool(self.passed.all())))
+
+    def control(self, ctx: StepContext) -> None:
+        """Choose the mode and the limited command for ``ctx``; stores both on it."""
+        model = self.model
+        mode = model.schedule.select(ctx, self.params.for_component("schedule"), self.schedule_state)
+        rows = np.arange(ctx.batch)
+        total = None
+        for term_id, term in model.terms.items():
+            term_params = dict(self.params.for_component(f"terms.{term_id}"))
+            for gain, table in self.params.gains.get(term_id, {}).items():
+                term_params[gain] = table[rows, mode]
+            contribution = term.acceleration(ctx, term_params)
+            total = contribution if total is None else total + contribution
+        if total is None:
+            total = np.zeros_like(ctx.positions)
+        ctx.mode = mode
+        ctx.acceleration, ctx.saturated = model.limits.limit(total, ctx.velocities)
+
+    def propagate(self, positions, velocities, acceleration):
+        model = self.model
+        positions, velocities = model.dynamics.step(positions, velocities, acceleration, model.dt)
+        return positions, model.limits.limit_speed(velocities)
+
+    def observe(self, ctx: StepContext) -> np.ndarray:
+        """Checks and metrics on an observed step; returns the finished mask (B,)."""
+        model = self.model
+        reason = np.full(ctx.batch, -1)
+        for i, check in enumerate(model.checks):
+            hit = check.failed(ctx) & (reason < 0)
+            reason[hit] = i
+        for metric, state in zip(model.all_metrics, self.metric_states):
+            metric.update(ctx, self.params.for_component(f"metrics.{metric.result_name}"),
+                          state, model.dt)
+        failed = reason >= 0
+        settled = model.settling.done(self.metric_states[0]) & ~failed
+        finished = failed | settled
+        if self.record is not None:
+            self.record.append((self.alive.copy(), ctx))
+        if finished.any():
+            self.finish(finished, failed, settled, reason, ctx.step + 1)
+        return finished
+
+    def finish(self, finished, failed, settled, reason, steps) -> None:
+        index = self.alive[finished]
+        self.steps[index] = steps
+        self.settled[index] = settled[finished]
+        for i, local in zip(index, np.flatnonzero(finished)):
+            if failed[local]:
+                self.failure[i] = self.model.checks[reason[local]].reason
+        self.store_metrics(finished)
+        self.settled_value_mask(index, failed[finished])
+
+    def store_metrics(self, mask: np.ndarray) -> None:
+        index = self.alive[mask]
+        for metric, state in zip(self.model.all_metrics, self.metric_states):
+            self.final_metrics[metric.result_name][index] = metric.value(state)[mask]
+
+    def settled_value_mask(self, index, failed) -> None:
+        name = self.model.settling.result_name
+        self.final_metrics[name][index[failed]] = np.nan
+
+    def compact(self, keep: np.ndarray) -> None:
+        self.alive = self.alive[keep]
+        self.positions = self.positions[keep]
+        self.velocities = self.velocities[keep]
+        self.acceleration = self.acceleration[keep]
+        self.saturated = self.saturated[keep]
+        self.params = self.params.subset(keep)
+        self.schedule_state = {k: v[keep] for k, v in self.schedule_state.items()}
+        self.metric_states = [{k: v[keep] for k, v in s.items()} for s in self.metric_states]
+
+
+def run(model: Model, params: CandidateParams, record: bool = False) -> Outcome:
+    """Simulate every candidate of ``params`` on ``model``.
+
+    Parameters
+    ----------
+    model : Model
+    params : CandidateParams
+        Per-candidate tunables and gains; the batch size is their length.
+    record : bool
+        Keep every observed step of every candidate (memory grows with
+        ``steps * B * A * D``).
+
+    Returns
+    -------
+    Outcome
+    """
+    if model.order not in ORDERS:
+        raise ValueError(f"order must be one of {ORDERS}, got {model.order!r}")
+    state = _Run(model, params, record)
+    step_fn = _paper_step if model.order == "paper" else _standard_step
+    ctx = state.context(0, state.positions, state.velocities)
+    if model.order == "paper":
+        ctx.acceleration = state.acceleration
+        ctx.saturated = state.saturated
+    for step in range(model.steps):
+        ctx, finished = step_fn(state, ctx, step)
+        if finished.any():
+            keep = ~finished
+            state.compact(keep)
+            ctx = ctx.subset(keep)
+        if len(state.alive) == 0:
+            break
+    if len(state.alive):
+        state.steps[state.alive] = model.steps
+        state.store_metrics(np.ones(len(state.alive), dtype=bool))
+        state.final_metrics[model.settling.result_name][state.alive] = np.nan
+    traces = _assemble(model, state.record, params.batch) if record else None
+    return Outcome(state.final_metrics, state.settled, state.failure, state.steps, traces)
+
+
+def _paper_step(state: _Run, ctx: StepContext, step: int):
+    """Observe step ``k`` after computing ``u_{k+1}`` (``ctx`` holds state ``k`` and ``u_k``)."""
+    positions, velocities = state.propagate(ctx.positions, ctx.velocities, ctx.acceleration)
+    nxt = state.context(step + 1, positions, velocities)
+    state.control(nxt)
+    ctx.mode = nxt.mode
+    finished = state.observe(ctx)
+    return nxt, finished
+
+
+def _standard_step(state: _Run, ctx: StepContext, step: int):
+    state.control(ctx)
+    finished = state.observe(ctx)
+    positions, velocities = state.propagate(ctx.positions, ctx.velocities, ctx.acceleration)
+    return state.context(step + 1, positions, velocities), finished
+
+
+def _assemble(model: Model, record: list, batch: int) -> list[Trace]:
+    rows: list[list] = [[] for _ in range(batch)]
+    for alive, ctx in record:
+        for local, index in enumerate(alive):
+            rows[index].append((ctx, local))
+    traces = []
+    for items in rows:
+        def pick(attr, items=items):
+            return np.array([getattr(c, attr)[i] for c, i in items])
+        positions, velocities = pick("positions"), pick("velocities")
+        leader_r, leader_v = pick("leader_position"), pick("leader_velocity")
+        traces.append(Trace(
+            time=np.array([c.t for c, _ in items]), positions=positions, velocities=velocities,
+            acceleration=pick("acceleration"), leader_position=leader_r, leader_velocity=leader_v,
+            mode=pick("mode").astype(int),
+            error=model.settling.error(positions, velocities, leader_r, leader_v)))
+    return traces

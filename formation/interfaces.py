@@ -1,0 +1,359 @@
+"""The abstract contracts every component implements, built-in or third-party.
+
+This layer knows numpy arrays and nothing else: no YAML, no click, no pymoo.
+Shapes use ``B`` for the batch (candidate design vectors simulated together),
+``A`` for agents, ``D`` for the spatial dimension and ``O`` for obstacles. All
+arrays are float64. A component never mutates the arrays it is given; the only
+arrays it may write to are its own per-candidate ``state`` dictionary, which the
+engine allocates through :meth:`init_state` and compacts when candidates finish.
+
+Every component class sets
+
+``name``
+    The plug-in's registered name (its ``kind:`` in YAML). Set by the registry
+    from the entry-point name; a class may set it too.
+``params``
+    A tuple of :class:`~formation.params.Param` declarations. The constructor
+    accepts exactly these as keyword arguments and stores them verbatim as
+    attributes. Tunable ones (and gains) also reach the batched method as
+    ``(B,)`` arrays in a ``params`` mapping, because a design vector may set
+    them per candidate.
+
+and implements the one batched abstract method of its interface.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from functools import cached_property
+from typing import Any, ClassVar, Mapping
+
+import numpy as np
+
+from .params import Param, bind_params
+
+Params = Mapping[str, np.ndarray]
+"""Per-candidate values of a component's tunable parameters, each ``(B,)``."""
+
+
+class Component:
+    """Base of every plug-in: declared parameters, stored verbatim.
+
+    Subclasses set ``params`` and never override ``__init__`` without calling
+    it. ``get_params()`` returns the keyword arguments needed to rebuild an
+    identical instance (so scenarios round-trip to YAML).
+    """
+
+    name: ClassVar[str] = ""
+    params: ClassVar[tuple[Param, ...]] = ()
+
+    def __init__(self, **kwargs: Any):
+        declared = [p for p in self.params if p.role != "gain"]
+        values = bind_params(self.display_name(), declared, kwargs)
+        for key, value in values.items():
+            setattr(self, key, value)
+        self.validate()
+
+    @classmethod
+    def display_name(cls) -> str:
+        return cls.name or cls.__name__
+
+    def validate(self) -> None:
+        """Check relations between parameters; raise ``ValueError`` naming them."""
+
+    def get_params(self) -> dict[str, Any]:
+        return {p.name: getattr(self, p.name) for p in self.params if p.role != "gain"}
+
+    @classmethod
+    def tunable_params(cls) -> tuple[Param, ...]:
+        return tuple(p for p in cls.params if p.role == "tunable")
+
+    @classmethod
+    def gain_params(cls) -> tuple[Param, ...]:
+        return tuple(p for p in cls.params if p.role == "gain")
+
+    def init_state(self, batch: int) -> dict[str, np.ndarray]:
+        """Per-candidate state arrays, each with leading dimension ``batch``."""
+        return {}
+
+    def __repr__(self) -> str:
+        args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
+        return f"{type(self).__name__}({args})"
+
+
+class StepContext:
+    """Everything a component may read about one time step of a batch.
+
+    Attributes
+    ----------
+    step : int
+        Step index ``k``; ``t = k * dt``.
+    t : float
+        Time in s.
+    positions, velocities : ndarray, shape (B, A, D)
+        Agents' state in m and m/s.
+    leader_position, leader_velocity : ndarray, shape (B, D)
+        Virtual leader's state.
+    obstacle_distance : ndarray, shape (B, O, A)
+        Distance of each agent from each obstacle's core (centre for circles) in m.
+    obstacle_direction : ndarray, shape (B, O, A, D)
+        Unit vector from the obstacle's core towards each agent.
+    obstacle_radius : ndarray, shape (O,)
+        Distance from core to surface; clearance is ``distance - radius``.
+    leader_obstacle_distance : ndarray, shape (B,)
+        Leader's distance to the nearest obstacle core (``inf`` with none).
+    leader_passed : ndarray of bool, shape (B,)
+        The leader has passed every obstacle (latched per obstacle).
+    mode : ndarray of int, shape (B,)
+        Index of the active gain mode (set once the schedule has chosen).
+    acceleration : ndarray, shape (B, A, D)
+        Commanded, limited acceleration held over the step from ``t`` to ``t + dt``.
+    saturated : ndarray of bool, shape (B, A)
+        Whether the acceleration limit clipped each agent's command.
+
+    Pairwise quantities are computed on first use and shared by every term
+    and check that reads them.
+    """
+
+    #: attributes that are not per-candidate (everything else has leading dimension B)
+    shared = ("step", "t", "obstacle_radius")
+
+    def __init__(self, step, t, positions, velocities, leader_position, leader_velocity,
+                 obstacle_distance, obstacle_direction, obstacle_radius, leader_obstacle_distance,
+                 leader_passed):
+        self.step = step
+        self.t = t
+        self.positions = positions
+        self.velocities = velocities
+        self.leader_position = leader_position
+        self.leader_velocity = leader_velocity
+        self.obstacle_distance = obstacle_distance
+        self.obstacle_direction = obstacle_direction
+        self.obstacle_radius = obstacle_radius
+        self.leader_obstacle_distance = leader_obstacle_distance
+        self.leader_passed = leader_passed
+        self.mode = None
+        self.acceleration = None
+        self.saturated = None
+
+    @property
+    def batch(self) -> int:
+        return self.positions.shape[0]
+
+    @cached_property
+    def relative_positions(self) -> np.ndarray:
+        """``r_i - r_j``, shape (B, A, A, D)."""
+        r = self.positions
+        return r[:, :, None, :] - r[:, None, :, :]
+
+    @cached_property
+    def squared_distances(self) -> np.ndarray:
+        """``|r_i - r_j|^2``, shape (B, A, A); the diagonal is ``inf``."""
+        d2 = np.sum(self.relative_positions**2, axis=-1)
+        idx = np.arange(d2.shape[1])
+        d2[:, idx, idx] = np.inf
+        return d2
+
+    @cached_property
+    def distances(self) -> np.ndarray:
+        """``|r_i - r_j|``, shape (B, A, A); the diagonal is ``inf``."""
+        return np.sqrt(self.squared_distances)
+
+    @cached_property
+    def clearance(self) -> np.ndarray:
+        """Distance from each agent to each obstacle surface, shape (B, O, A)."""
+        return self.obstacle_distance - self.obstacle_radius[None, :, None]
+
+    @cached_property
+    def leader_offset(self) -> np.ndarray:
+        """``r_i - r_vl``, shape (B, A, D)."""
+        return self.positions - self.leader_position[:, None, :]
+
+    @cached_property
+    def leader_distance(self) -> np.ndarray:
+        """``|r_i - r_vl|``, shape (B, A)."""
+        return np.sqrt(np.sum(self.leader_offset**2, axis=-1))
+
+    def subset(self, keep: np.ndarray) -> "StepContext":
+        """The same step restricted to candidates ``keep`` (computed caches included)."""
+        other = object.__new__(StepContext)
+        for key, value in self.__dict__.items():
+            if key not in self.shared and isinstance(value, np.ndarray):
+                value = value[keep]
+            other.__dict__[key] = value
+        return other
+
+
+def column(values: np.ndarray) -> np.ndarray:
+    """Reshape per-candidate values ``(B,)`` to ``(B, 1, 1)`` for broadcasting."""
+    return values[:, None, None]
+
+
+class Dynamics(Component, ABC):
+    """The agents' motion model: advances positions and velocities by one step.
+
+    Must not know controllers, obstacles or the leader: it maps state and a
+    zero-order-held input to the next state.
+    """
+
+    @abstractmethod
+    def step(self, positions: np.ndarray, velocities: np.ndarray, acceleration: np.ndarray,
+             dt: float) -> tuple[np.ndarray, np.ndarray]:
+        """Advance by ``dt`` with ``acceleration`` held constant.
+
+        Parameters
+        ----------
+        positions, velocities, acceleration : ndarray, shape (B, A, D)
+        dt : float
+            Step in s.
+
+        Returns
+        -------
+        positions, velocities : ndarray, shape (B, A, D)
+            New arrays; the inputs are left untouched.
+        """
+
+
+class ControllerTerm(Component, ABC):
+    """One additive acceleration term of the formation controller.
+
+    Declares its weights as ``Param(role="gain")``; the engine passes the gains
+    of the active mode in ``params``. The sign convention is the term's own:
+    the returned array is added to the command as it is.
+    """
+
+    @abstractmethod
+    def acceleration(self, ctx: StepContext, params: Params) -> np.ndarray:
+        """Acceleration contribution in m/s^2, shape (B, A, D)."""
+
+
+class GainSchedule(Component, ABC):
+    """Chooses which gain mode is active for each candidate.
+
+    Class attribute ``modes`` names the modes in order (``("cruise",
+    "avoidance")``); the first is the mode at the start. The scenario's gain
+    table has one entry per mode.
+    """
+
+    modes: ClassVar[tuple[str, ...]] = ("cruise",)
+
+    @abstractmethod
+    def select(self, ctx: StepContext, params: Params, state: dict[str, np.ndarray]) -> np.ndarray:
+        """Return the active mode index, shape (B,) int, updating ``state`` in place."""
+
+
+class Leader(Component, ABC):
+    """The virtual leader's trajectory, a function of time only."""
+
+    @abstractmethod
+    def state(self, t: float, batch: int) -> tuple[np.ndarray, np.ndarray]:
+        """Position (m) and velocity (m/s) at time ``t``, each shape (B, D)."""
+
+
+class Obstacle(Component, ABC):
+    """Geometry of one obstacle: a core (a point for a circle) and a radius.
+
+    The surface lies at ``radius`` from the core, so clearance is core distance
+    minus ``radius``. Subclasses set ``self.radius`` (m).
+    """
+
+    radius: float
+
+    @abstractmethod
+    def measure(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Core distance and outward unit direction for points.
+
+        Parameters
+        ----------
+        positions : ndarray, shape (B, N, D)
+
+        Returns
+        -------
+        distance : ndarray, shape (B, N)
+        direction : ndarray, shape (B, N, D)
+        """
+
+    def passed(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
+        """Whether a mover at ``position`` with ``velocity`` (B, D) is past the obstacle.
+
+        Default: the angle between the core-to-mover direction and the
+        velocity is below 90 degrees.
+        """
+        _, direction = self.measure(position[:, None, :])
+        return np.sum(direction[:, 0, :] * velocity, axis=-1) > 0.0
+
+
+class Limits(Component, ABC):
+    """Actuation limits applied to the summed command before it is used."""
+
+    @abstractmethod
+    def limit(self, acceleration: np.ndarray, velocities: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Limit the command.
+
+        Returns
+        -------
+        acceleration : ndarray, shape (B, A, D)
+        saturated : ndarray of bool, shape (B, A)
+        """
+
+    def limit_speed(self, velocities: np.ndarray) -> np.ndarray:
+        """Speed limit applied after each dynamics step (default: none)."""
+        return velocities
+
+
+class FailureCheck(Component, ABC):
+    """A condition that ends a candidate's run as infeasible.
+
+    Sets class attribute ``reason``: the failure string reported to users.
+    """
+
+    reason: ClassVar[str] = "failure"
+
+    @abstractmethod
+    def failed(self, ctx: StepContext) -> np.ndarray:
+        """Bool array (B,): this candidate violates the condition at this step."""
+
+
+class Metric(Component, ABC):
+    """A streaming per-candidate figure of merit.
+
+    Sets ``result_name`` (the key in results), ``unit`` and ``sense``
+    (``"min"`` or ``"max"``: which way is better). ``update`` sees every
+    observed step once; ``value`` reads the final figure from ``state``.
+    A metric with ``stops = True`` is a settling metric: ``done`` says when
+    a candidate's outcome is known so the engine may stop it.
+    """
+
+    result_name: ClassVar[str] = ""
+    unit: ClassVar[str] = "-"
+    sense: ClassVar[str] = "min"
+    stops: ClassVar[bool] = False
+
+    @abstractmethod
+    def update(self, ctx: StepContext, params: Params, state: dict[str, np.ndarray], dt: float) -> None:
+        """Fold one observed step into ``state`` (in place)."""
+
+    def value(self, state: dict[str, np.ndarray]) -> np.ndarray:
+        """Final value per candidate, shape (B,)."""
+        return state["value"]
+
+    def done(self, state: dict[str, np.ndarray]) -> np.ndarray:
+        """Bool (B,): the outcome is known and the run may stop."""
+        return np.zeros(len(state["value"]), dtype=bool)
+
+
+class SettlingMetric(Metric, ABC):
+    """A metric that decides when a run has settled; ``value`` is the time in s.
+
+    ``error(velocities, leader_velocity)`` gives the formation error signal
+    that is compared with the tolerance; it is also used to plot the error over
+    a recorded run.
+    """
+
+    stops = True
+    unit = "s"
+
+    @abstractmethod
+    def error(self, positions: np.ndarray, velocities: np.ndarray, leader_position: np.ndarray,
+              leader_velocity: np.ndarray) -> np.ndarray:
+        """Formation error, shape ``(...,)`` for arrays ``(..., A, D)`` / ``(..., D)``."""

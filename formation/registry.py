@@ -1,0 +1,155 @@
+"""Plug-in discovery through entry points, with errors that teach.
+
+Every component is found by name in an entry-point group; the toolkit's own
+built-ins are registered in its ``pyproject.toml`` exactly as a third party's
+would be. A plug-in that fails to import is reported with its distribution
+and does not take the others down; two distributions claiming one name is an
+error naming both. Unknown names get "did you mean" suggestions and the list
+of installed names.
+"""
+
+from __future__ import annotations
+
+import difflib
+from dataclasses import dataclass
+from importlib import metadata
+from typing import Any
+
+from .errors import PluginError
+
+GROUPS = {
+    "dynamics": "formation.dynamics",
+    "terms": "formation.terms",
+    "schedules": "formation.schedules",
+    "leaders": "formation.leaders",
+    "obstacles": "formation.obstacles",
+    "limits": "formation.limits",
+    "checks": "formation.checks",
+    "metrics": "formation.metrics",
+    "optimisers": "formation.optimisers",
+}
+
+
+def suggest(name: str, known) -> str:
+    """`` (did you mean 'x'?)`` for the closest known names, or an empty string."""
+    close = difflib.get_close_matches(str(name), [str(k) for k in known], n=3, cutoff=0.6)
+    if not close:
+        return ""
+    return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"
+
+
+@dataclass
+class Entry:
+    """One registered plug-in.
+
+    Attributes
+    ----------
+    group : str
+        Short group name (``"terms"``).
+    name : str
+        The plug-in's name, its ``kind:`` in YAML.
+    value : str
+        ``module:attribute`` of the entry point.
+    distribution : str
+        Name of the installed distribution that registered it.
+    """
+
+    group: str
+    name: str
+    value: str
+    distribution: str
+    _entry_point: Any = None
+    _loaded: Any = None
+    error: str | None = None
+
+    def load(self):
+        if self._loaded is None and self.error is None:
+            try:
+                obj = self._entry_point.load()
+            except Exception as exc:  # any import failure of a third party's code
+                self.error = f"{type(exc).__name__}: {exc}"
+            else:
+                if isinstance(obj, type) and not getattr(obj, "name", ""):
+                    obj.name = self.name
+                elif isinstance(obj, type) and obj.name != self.name:
+                    # one class registered under two names: give each name its own subclass
+                    obj = type(obj.__name__, (obj,), {"name": self.name, "__doc__": obj.__doc__,
+                                                      "__module__": obj.__module__})
+                self._loaded = obj
+        if self.error is not None:
+            raise PluginError(f"plug-in {self.name!r} ({self.group}) from distribution "
+                              f"{self.distribution!r} failed to load: {self.error}")
+        return self._loaded
+
+
+class Registry:
+    """All plug-ins of every group, discovered once from installed metadata."""
+
+    def __init__(self, entries: list[Entry] | None = None):
+        self._groups: dict[str, dict[str, Entry]] = {g: {} for g in GROUPS}
+        self.conflicts: list[str] = []
+        for entry in entries if entries is not None else _discover():
+            self.add(entry)
+
+    def add(self, entry: Entry) -> None:
+        group = self._groups.setdefault(entry.group, {})
+        other = group.get(entry.name)
+        if other is not None and other.value != entry.value:
+            self.conflicts.append(
+                f"plug-in name {entry.name!r} in group {GROUPS.get(entry.group, entry.group)} is claimed "
+                f"by distribution {other.distribution!r} ({other.value}) and by "
+                f"{entry.distribution!r} ({entry.value})")
+            return
+        group[entry.name] = entry
+
+    def names(self, group: str) -> list[str]:
+        return sorted(self._groups.get(group, {}))
+
+    def entries(self, group: str) -> list[Entry]:
+        return [self._groups[group][n] for n in self.names(group)]
+
+    def get(self, group: str, name: str):
+        """The class registered as ``name`` in ``group``.
+
+        Raises
+        ------
+        PluginError
+            Unknown name (with suggestions and the installed names), a name
+            claimed twice, or a plug-in that fails to import.
+        """
+        for conflict in self.conflicts:
+            if f"name {name!r} in group {GROUPS.get(group, group)} " in conflict:
+                raise PluginError(conflict)
+        known = self._groups.get(group, {})
+        if name not in known:
+            installed = ", ".join(self.names(group)) or "none"
+            raise PluginError(f"unknown {group} plug-in {name!r}{suggest(name, known)}; "
+                              f"installed: {installed}")
+        return known[name].load()
+
+
+def _discover() -> list[Entry]:
+    entries = []
+    selected = metadata.entry_points()
+    for short, full in GROUPS.items():
+        for ep in selected.select(group=full):
+            dist = ep.dist.name if getattr(ep, "dist", None) is not None else "unknown"
+            entries.append(Entry(short, ep.name, ep.value, dist, ep))
+    return entries
+
+
+_REGISTRY: Registry | None = None
+
+
+def registry() -> Registry:
+    """The process-wide registry (discovered on first use)."""
+    global _REGISTRY
+    if _REGISTRY is None:
+        _REGISTRY = Registry()
+    return _REGISTRY
+
+
+def reset_registry() -> None:
+    """Forget discovered plug-ins (after installing one at run time, or in tests)."""
+    global _REGISTRY
+    _REGISTRY = None

@@ -1,0 +1,568 @@
+"""Scenarios: strict YAML in, a validated, fully built :class:`Scenario` out.
+
+A scenario composes plug-ins by name (``kind:``), sets their parameters,
+gives the gain table (one set of gains per mode of the gain schedule) and
+declares the design vector. Loading checks every field; an error names
+``file:line: dotted.path: what was expected``. ``--set path=value`` overrides
+(``overrides`` here) are applied to the parsed tree before validation.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .design import DesignMap, DesignVariable, Target
+from .engine import ORDERS, CandidateParams, Model
+from .errors import ScenarioError
+from .initial import build_initial
+from .interfaces import SettlingMetric
+from .params import REQUIRED, Param
+from .registry import suggest
+from .validate import Where
+from .yamlio import LocatedDict, LocatedList, load_text, load_value
+
+SECTIONS = ("name", "description", "time", "agents", "dynamics", "leader", "obstacles",
+            "controller", "limits", "checks", "settling", "metrics", "design", "references")
+NAME = Param("name", "-", "scenario name", REQUIRED, kind="str")
+DESCRIPTION = Param("description", "-", "what the scenario is for", "", kind="str")
+TIME = (
+    Param("dt", "s", "time step", REQUIRED, lower=0.0, lower_open=True),
+    Param("horizon", "s", "longest simulated time", REQUIRED, lower=0.0, lower_open=True),
+    Param("order", "-", "step order: paper (as the published numbers) or standard", "standard",
+          kind="str", choices=ORDERS),
+)
+AGENTS = (
+    Param("count", "-", "number of agents", REQUIRED, kind="int", lower=1),
+    Param("dim", "-", "spatial dimension", 2, kind="int", lower=2, upper=3),
+)
+DESIGN = (
+    Param("name", "-", "short name of the design variable", REQUIRED, kind="str"),
+    Param("sets", "-", "dotted path of the gain or parameter it sets", REQUIRED, kind="str"),
+    Param("scale", "-", "effective value = scale * raw value", 1.0, lower=0.0, lower_open=True),
+    Param("lower", "-", "lower bound (raw)", REQUIRED),
+    Param("upper", "-", "upper bound (raw)", REQUIRED),
+    Param("initial", "-", "initial value (raw)", REQUIRED),
+)
+DEFAULT_METRICS = ("min-agent-distance", "min-obstacle-clearance", "saturated-steps", "peak-speed",
+                   "control-effort")
+REQUIRED_METRICS = {"min_agent_distance": "min-agent-distance",
+                    "min_obstacle_distance": "min-obstacle-clearance"}
+
+
+class Scenario:
+    """A validated scenario: the built closed loop, its gain table and design map.
+
+    Attributes
+    ----------
+    name : str
+    source : str
+        File it was loaded from (or ``<string>``).
+    tree : dict
+        The scenario as plain data (overrides applied); dumping it as YAML
+        gives a file that loads to the same scenario.
+    model : Model
+        The built components; :func:`formation.simulate` runs it.
+    modes : tuple of str
+        The gain schedule's modes.
+    gains : dict
+        ``gains[mode][term_id][gain_name]`` -> effective value.
+    design : DesignMap
+    references : list of dict
+        Published design vectors and figures (``label``, ``design``, ``published``).
+    """
+
+    def __init__(self, name, source, tree, model, modes, gains, design, references):
+        self.name = name
+        self.source = source
+        self.tree = tree
+        self.model = model
+        self.modes = modes
+        self.gains = gains
+        self.design = design
+        self.references = references
+
+    def __repr__(self) -> str:
+        return f"Scenario({self.name!r}, agents={self.agents}, design={self.design.names})"
+
+    @property
+    def agents(self) -> int:
+        return self.model.initial_positions.shape[-2]
+
+    def candidate_params(self, design: np.ndarray) -> CandidateParams:
+        """Per-candidate gains and tunables for design vectors ``(B, n)``."""
+        batch = design.shape[0]
+        model = self.model
+        params = CandidateParams()
+        for term_id, term in model.terms.items():
+            params.components[f"terms.{term_id}"] = _tunables(term, batch)
+            params.gains[term_id] = {
+                p.name: np.repeat(np.array([[self.gains[m][term_id][p.name] for m in self.modes]]),
+                                  batch, axis=0)
+                for p in term.gain_params()}
+        params.components["schedule"] = _tunables(model.schedule, batch)
+        for metric in model.all_metrics:
+            params.components[f"metrics.{metric.result_name}"] = _tunables(metric, batch)
+        for target, values in self.design.effective(design):
+            if target.component == "gains":
+                params.gains[target.term][target.name][:, target.mode] = values
+            else:
+                params.components[target.component][target.name] = values
+        return params
+
+    def with_design(self, design) -> dict:
+        """The scenario tree with ``design`` (raw, ``(n,)``) as its initial point.
+
+        The gain table and parameters the design sets are written in too, so
+        the file reads true and ``formation simulate`` on it reproduces the run.
+        """
+        design = self.design.as_batch(design)[0]
+        tree = copy.deepcopy(self.tree)
+        for entry, var, raw in zip(tree.get("design", []), self.design.variables, design):
+            entry["initial"] = float(raw)
+            _write_target(tree, var, float(raw) * var.scale)
+        return tree
+
+
+def _tunables(component, batch: int) -> dict[str, np.ndarray]:
+    return {p.name: np.full(batch, float(getattr(component, p.name)))
+            for p in component.tunable_params()}
+
+
+def _write_target(tree: dict, var: DesignVariable, value: float) -> None:
+    parts = var.sets.split(".")
+    node = tree
+    for part in parts[:-1]:
+        node = node.setdefault(part, {}) if isinstance(node, dict) else node
+    last = parts[-1]
+    if var.target.component == "gains" and isinstance(node.get(last), dict):
+        node[last][var.target.name] = value
+    else:
+        node[last] = value
+
+
+# -- loading ------------------------------------------------------------------
+
+def bundled_names() -> list[str]:
+    """Names of the scenarios installed with the package."""
+    return sorted(p.name[:-5] for p in resources.files("formation.scenarios").iterdir()
+                  if p.name.endswith(".yaml"))
+
+
+def resolve(path_or_name: str | Path) -> tuple[str, str]:
+    """Source label and YAML text of a file path or a bundled scenario name."""
+    path = Path(path_or_name)
+    if path.is_file():
+        return str(path), path.read_text(encoding="utf-8")
+    name = str(path_or_name)
+    if name.endswith(".yaml") and not path.exists() and "/" not in name:
+        name = name[:-5]
+    if "/" not in name and name in bundled_names():
+        ref = resources.files("formation.scenarios") / f"{name}.yaml"
+        return f"{name} (bundled)", ref.read_text(encoding="utf-8")
+    if path.exists():
+        raise ScenarioError("expected a YAML file, got a directory", source=str(path))
+    raise ScenarioError(f"no such file, and no bundled scenario of that name"
+                        f"{suggest(name, bundled_names())}; bundled: {', '.join(bundled_names())}",
+                        source=str(path_or_name))
+
+
+def load_scenario(path, overrides=None) -> Scenario:
+    """Load, override and validate a scenario.
+
+    Parameters
+    ----------
+    path : str or Path
+        A YAML file, or the name of a bundled scenario (``"paper"``).
+    overrides : dict or list of str, optional
+        ``{"time.dt": 0.05}``, or ``["time.dt=0.05", ...]`` as on the command
+        line (values parsed as YAML).
+
+    Returns
+    -------
+    Scenario
+
+    Raises
+    ------
+    ScenarioError
+        With the file, line and dotted path of the first problem found.
+    """
+    source, text = resolve(path)
+    return scenario_from_text(text, source, overrides)
+
+
+def scenario_from_text(text: str, source: str = "<string>", overrides=None) -> Scenario:
+    tree = load_text(text, source)
+    if not isinstance(tree, dict):
+        raise ScenarioError("expected a mapping of sections at the top level", source=source, line=1)
+    for path, value in _parse_overrides(overrides):
+        _apply_override(tree, path, value, source)
+    return build(tree, source)
+
+
+def _parse_overrides(overrides) -> list[tuple[str, Any]]:
+    if not overrides:
+        return []
+    if isinstance(overrides, dict):
+        return [(str(k), v) for k, v in overrides.items()]
+    out = []
+    for item in overrides:
+        path, eq, value = str(item).partition("=")
+        if not eq or not path.strip():
+            raise ScenarioError(f"expected PATH=VALUE, got {item!r}", source="--set")
+        out.append((path.strip(), load_value(value, f"--set {path.strip()}")))
+    return out
+
+
+def _split_path(path: str) -> list:
+    parts: list = []
+    for chunk in path.replace("]", "").replace("[", ".").split("."):
+        if chunk == "":
+            raise ScenarioError(f"expected a dotted path like time.dt, got {path!r}", source="--set")
+        parts.append(int(chunk) if chunk.isdigit() else chunk)
+    return parts
+
+
+def _apply_override(tree: LocatedDict, path: str, value: Any, source: str) -> None:
+    parts = _split_path(path)
+    node: Any = tree
+    origin = f"--set {path}"
+    for depth, part in enumerate(parts[:-1]):
+        here = ".".join(map(str, parts[:depth + 1]))
+        if isinstance(node, list):
+            if not isinstance(part, int) or not 0 <= part < len(node):
+                raise ScenarioError(f"expected an index below {len(node)}", path=here, source=origin)
+            node = node[part]
+            continue
+        if not isinstance(node, dict):
+            raise ScenarioError("cannot set a field inside a value that is not a mapping",
+                                path=here, source=origin)
+        if part not in node:
+            node[part] = LocatedDict()
+            node.lines[part] = origin
+        node = node[part]
+    last = parts[-1]
+    if isinstance(node, list):
+        if not isinstance(last, int) or not 0 <= last < len(node):
+            raise ScenarioError(f"expected an index below {len(node)}", path=path, source=origin)
+        node[last] = value
+        if isinstance(node, LocatedList):
+            node.lines[last] = origin
+    elif isinstance(node, dict):
+        node[last] = value
+        if isinstance(node, LocatedDict):
+            node.lines[last] = origin
+    else:
+        raise ScenarioError("cannot set a field inside a value that is not a mapping",
+                            path=path, source=origin)
+    _mark(value, origin)
+
+
+def _mark(value: Any, origin: str) -> None:
+    if isinstance(value, LocatedDict):
+        value.line = origin
+        value.lines = {k: origin for k in value}
+        for v in value.values():
+            _mark(v, origin)
+    elif isinstance(value, LocatedList):
+        value.line = origin
+        value.lines = [origin] * len(value)
+        for v in value:
+            _mark(v, origin)
+
+
+# -- building -----------------------------------------------------------------
+
+def build(tree: LocatedDict, source: str) -> Scenario:
+    """Validate a parsed tree and build its components (see :func:`load_scenario`)."""
+    w = Where(source)
+    w.keys(tree, "", SECTIONS)
+    name = w.field(tree, NAME, "")
+    time_node = w.mapping(tree, "time", "time")
+    w.keys(time_node, "time", [p.name for p in TIME])
+    dt, horizon, order = (w.field(time_node, p, "time") for p in TIME)
+    if horizon < dt:
+        raise w.error(time_node, "horizon", "time.horizon", f"expected at least one step "
+                      f"(>= time.dt = {dt:g}), got {horizon:g}")
+    agents = w.mapping(tree, "agents", "agents")
+    w.keys(agents, "agents", ["count", "dim", "initial"])
+    count, dim = (w.field(agents, p, "agents") for p in AGENTS)
+
+    dynamics, _ = w.component(tree, "dynamics", "dynamics", "dynamics")
+    leader, leader_node = w.component(tree, "leader", "leader", "leaders")
+    _check_dim(w, leader_node, "leader", leader, dim)
+    obstacles = _list_of(w, tree, "obstacles", "obstacles", dim)
+    terms, schedule, gains = _controller(w, tree)
+    limits, _ = w.component(tree, "limits", "limits", "limits")
+    checks = [c for c, _ in _components(w, tree, "checks", "checks")]
+    settling, settling_node = w.component(tree, "settling", "settling", "metrics")
+    if not isinstance(settling, SettlingMetric):
+        raise w.error(settling_node, "kind", "settling.kind", "expected a settling metric "
+                      "(paper-settling, hold-band-settling or another SettlingMetric)")
+    metrics = _metrics(w, tree)
+    positions, velocities = build_initial(w, agents, count, dim, leader)
+    steps = int(math.floor(horizon / dt + 1e-9))
+    model = Model(dynamics, terms, schedule, leader, obstacles, limits, checks, settling, metrics,
+                  positions, velocities, dt, steps, order)
+    design = _design(w, tree, model, schedule.modes)
+    _resolve_gains(w, tree, model, gains, design, schedule.modes)
+    references = _references(w, tree, design)
+    return Scenario(name, source, _plain(tree), model, schedule.modes, gains, design, references)
+
+
+def _check_dim(w: Where, node, path, component, dim) -> None:
+    for p in component.params:
+        if p.kind == "vector" and p.name in node and len(node[p.name]) != dim:
+            raise w.error(node, p.name, f"{path}.{p.name}", f"expected {dim} components "
+                          f"(agents.dim), got {len(node[p.name])}")
+        if p.kind == "vectors" and p.name in node:
+            for i, item in enumerate(node[p.name]):
+                if len(item) != dim:
+                    raise w.error(node[p.name], i, f"{path}.{p.name}[{i}]",
+                                  f"expected {dim} components (agents.dim), got {len(item)}")
+
+
+def _components(w: Where, tree, key, group):
+    items = w.sequence(tree, key, key, required=False)
+    if items is None:
+        return []
+    return [w.component(items, i, f"{key}[{i}]", group) for i in range(len(items))]
+
+
+def _list_of(w: Where, tree, key, group, dim):
+    built = []
+    for i, (component, node) in enumerate(_components(w, tree, key, group)):
+        if group == "obstacles":
+            center = node.get("center")
+            if isinstance(center, list) and len(center) != dim:
+                raise w.error(node, "center", f"{key}[{i}].center",
+                              f"expected {dim} components (agents.dim), got {len(center)}")
+        built.append(component)
+    return built
+
+
+def _metrics(w: Where, tree):
+    if "metrics" in tree:
+        metrics = [m for m, _ in _components(w, tree, "metrics", "metrics")]
+    else:
+        from .registry import registry
+
+        metrics = [registry().get("metrics", kind)() for kind in DEFAULT_METRICS]
+    names = [m.result_name for m in metrics]
+    for result, kind in REQUIRED_METRICS.items():
+        if result not in names:
+            from .registry import registry
+
+            metrics.append(registry().get("metrics", kind)())
+    seen = set()
+    for i, metric in enumerate(metrics):
+        if metric.result_name in seen or metric.result_name == "settling_time":
+            raise w.error(tree.get("metrics", tree), i, f"metrics[{i}]",
+                          f"metric {metric.result_name!r} is given twice (the settling "
+                          f"metric is set in settling)")
+        seen.add(metric.result_name)
+    return metrics
+
+
+def _controller(w: Where, tree):
+    node = w.mapping(tree, "controller", "controller")
+    w.keys(node, "controller", ["terms", "schedule", "gains"])
+    terms_node = w.mapping(node, "terms", "controller.terms")
+    terms = {}
+    for term_id in terms_node:
+        if not isinstance(term_id, str) or not term_id.isidentifier():
+            raise w.error(terms_node, term_id, f"controller.terms.{term_id}",
+                          "expected a term id made of letters, digits and underscores")
+        terms[term_id], _ = w.component(terms_node, term_id, f"controller.terms.{term_id}", "terms")
+    schedule, _ = w.component(node, "schedule", "controller.schedule", "schedules")
+    gains = _gain_table(w, node, terms, schedule.modes)
+    return terms, schedule, gains
+
+
+def _gain_table(w: Where, node, terms, modes):
+    table_node = w.mapping(node, "gains", "controller.gains")
+    w.keys(table_node, "controller.gains", modes)
+    table = {}
+    for mode in modes:
+        path = f"controller.gains.{mode}"
+        if mode not in table_node:
+            raise w.error(table_node, mode, path, f"required gain set of mode {mode!r} is missing "
+                          f"(the schedule's modes: {', '.join(modes)})")
+        mode_node = w.mapping(table_node, mode, path)
+        with_gains = [t for t, term in terms.items() if term.gain_params()]
+        w.keys(mode_node, path, with_gains)
+        table[mode] = {}
+        for term_id in with_gains:
+            table[mode][term_id] = _term_gains(w, mode_node, term_id, terms[term_id], f"{path}.{term_id}")
+    return table
+
+
+def _term_gains(w: Where, mode_node, term_id, term, path):
+    declared = term.gain_params()
+    if term_id not in mode_node:
+        return {p.name: None for p in declared}  # must then be set by the design
+    value = mode_node[term_id]
+    if isinstance(value, dict):
+        w.keys(value, path, [p.name for p in declared])
+        return {p.name: w.field(value, p, path) if p.name in value else None for p in declared}
+    if len(declared) != 1:
+        raise w.error(mode_node, term_id, path, "expected a mapping of gains: "
+                      + ", ".join(p.name for p in declared))
+    try:
+        return {declared[0].name: declared[0].check(value)}
+    except ValueError as exc:
+        raise w.error(mode_node, term_id, path, str(exc)) from None
+
+
+def _design(w: Where, tree, model: Model, modes) -> DesignMap:
+    items = w.sequence(tree, "design", "design", required=False) or []
+    variables, names = [], set()
+    for i, item in enumerate(items):
+        path = f"design[{i}]"
+        if not isinstance(item, dict):
+            raise w.error(items, i, path, "expected a mapping with name, sets, lower, upper, initial")
+        w.keys(item, path, [p.name for p in DESIGN])
+        name, sets, scale, lower, upper, initial = (w.field(item, p, path) for p in DESIGN)
+        if name in names:
+            raise w.error(item, "name", f"{path}.name", f"design variable {name!r} is declared twice")
+        names.add(name)
+        target = _target(w, item, f"{path}.sets", sets, model, modes)
+        if not lower <= upper:
+            raise w.error(item, "upper", f"{path}.upper", f"expected >= lower ({lower:g}), got {upper:g}")
+        if not lower <= initial <= upper:
+            raise w.error(item, "initial", f"{path}.initial",
+                          f"expected within [{lower:g}, {upper:g}], got {initial:g}")
+        for bound in ("lower", "upper"):
+            try:
+                target.param.check(item[bound] * scale)
+            except ValueError:
+                raise w.error(item, bound, f"{path}.{bound}", f"{sets} must be "
+                              f"{target.param.interval()} after scaling by {scale:g}") from None
+        variables.append(DesignVariable(name, sets, scale, lower, upper, initial, target))
+    return DesignMap(variables)
+
+
+def _target(w: Where, item, path, sets, model: Model, modes) -> Target:
+    parts = sets.split(".")
+    terms = model.terms
+
+    def fail(message):
+        return w.error(item, "sets", path, message)
+
+    if parts[:2] == ["controller", "gains"] and len(parts) in (4, 5):
+        mode, term_id = parts[2], parts[3]
+        if mode not in modes:
+            raise fail(f"unknown mode {mode!r}{suggest(mode, modes)}; modes: {', '.join(modes)}")
+        if term_id not in terms:
+            raise fail(f"unknown term {term_id!r}{suggest(term_id, terms)}; terms: {', '.join(terms)}")
+        declared = {p.name: p for p in terms[term_id].gain_params()}
+        if len(parts) == 4 and len(declared) != 1:
+            raise fail(f"term {term_id!r} has several gains; add one of: {', '.join(declared)}")
+        gain = parts[4] if len(parts) == 5 else next(iter(declared))
+        if gain not in declared:
+            raise fail(f"unknown gain {gain!r} of {term_id}{suggest(gain, declared)}")
+        return Target("gains", gain, declared[gain], term=term_id, mode=modes.index(mode))
+    if parts[:2] == ["controller", "schedule"] and len(parts) == 3:
+        return _tunable_target(fail, model.schedule, "schedule", parts[2])
+    if parts[:2] == ["controller", "terms"] and len(parts) == 4:
+        if parts[2] not in terms:
+            raise fail(f"unknown term {parts[2]!r}{suggest(parts[2], terms)}")
+        return _tunable_target(fail, terms[parts[2]], f"terms.{parts[2]}", parts[3])
+    if parts[0] == "settling" and len(parts) == 2:
+        return _tunable_target(fail, model.settling, "metrics.settling_time", parts[1])
+    raise fail("expected controller.gains.MODE.TERM[.GAIN], controller.schedule.PARAM, "
+               "controller.terms.TERM.PARAM or settling.PARAM")
+
+
+def _tunable_target(fail, component, key, name) -> Target:
+    tunable = {p.name: p for p in component.tunable_params()}
+    if name not in tunable:
+        have = ", ".join(tunable) or "none"
+        raise fail(f"{name!r} is not a tunable parameter of {component.display_name()}"
+                   f"{suggest(name, tunable)}; tunable: {have}")
+    return Target(key, name, tunable[name])
+
+
+def _resolve_gains(w: Where, tree, model, gains, design: DesignMap, modes) -> None:
+    """Fill gains the design sets; a gain written in the table must agree with the design.
+
+    A gain set by a design variable may be omitted from ``controller.gains``
+    (its value is then ``scale * initial``); one that is written must equal
+    that value, so a file never says two things. Every other gain is required.
+    """
+    table_node = tree["controller"]["gains"]
+    for var in design.variables:
+        t = var.target
+        if t.component != "gains":
+            _resolve_tunable(w, tree, model, var)
+            continue
+        mode = modes[t.mode]
+        value = var.scale * var.initial
+        written = gains[mode][t.term][t.name]
+        if written is None:
+            gains[mode][t.term][t.name] = value
+        elif not math.isclose(written, value, rel_tol=1e-12, abs_tol=1e-300):
+            raise w.error(table_node[mode], t.term, f"controller.gains.{mode}.{t.term}",
+                          f"design variable {var.name} sets this gain to {var.scale:g} x "
+                          f"{var.initial:g} = {value:g}; omit it here or write that value, got {written:g}")
+    for mode in modes:
+        for term_id, values in gains[mode].items():
+            for gain, value in values.items():
+                if value is None:
+                    raise w.error(table_node[mode], term_id, f"controller.gains.{mode}.{term_id}",
+                                  f"gain {gain!r} is missing: give it here or set it by a design variable")
+
+
+def _resolve_tunable(w: Where, tree, model: Model, var: DesignVariable) -> None:
+    """A parameter the design sets takes the design's initial value; a written one must agree."""
+    key, name = var.target.component, var.target.name
+    if key == "schedule":
+        component, node = model.schedule, tree["controller"]["schedule"]
+    elif key.startswith("terms."):
+        term_id = key[len("terms."):]
+        component, node = model.terms[term_id], tree["controller"]["terms"][term_id]
+    else:
+        component, node = model.settling, tree["settling"]
+    value = var.scale * var.initial
+    if isinstance(node, dict) and name in node and not math.isclose(
+            float(node[name]), value, rel_tol=1e-12, abs_tol=1e-300):
+        raise w.error(node, name, var.sets, f"design variable {var.name} sets this to "
+                      f"{var.scale:g} x {var.initial:g} = {value:g}; omit it here or write that "
+                      f"value, got {node[name]:g}")
+    setattr(component, name, value)
+
+
+def _references(w: Where, tree, design: DesignMap) -> list[dict]:
+    items = w.sequence(tree, "references", "references", required=False) or []
+    refs = []
+    label_p = Param("label", "-", "what the design vector is", REQUIRED, kind="str")
+    design_p = Param("design", "-", "raw design vector", REQUIRED, kind="vector")
+    for i, item in enumerate(items):
+        path = f"references[{i}]"
+        if not isinstance(item, dict):
+            raise w.error(items, i, path, "expected a mapping with label, design, published")
+        w.keys(item, path, ["label", "design", "published"])
+        label = w.field(item, label_p, path)
+        vector = w.field(item, design_p, path)
+        if len(vector) != len(design):
+            raise w.error(item, "design", f"{path}.design",
+                          f"expected {len(design)} values ({', '.join(design.names)}), got {len(vector)}")
+        published = w.mapping(item, "published", f"{path}.published", required=False) or {}
+        for key, value in published.items():
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise w.error(published, key, f"{path}.published.{key}", f"expected a number, got {value!r}")
+        refs.append({"label": label, "design": vector, "published": dict(published)})
+    return refs
+
+
+def _plain(value: Any) -> Any:
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_plain(v) for v in value]
+    return value

@@ -1,0 +1,57 @@
+"""Agent motion models."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from formation.interfaces import Dynamics
+from formation.params import Param
+
+
+class DoubleIntegrator(Dynamics):
+    """Point mass in 2-D or 3-D: ``r' = v``, ``v' = u - drag * v``.
+
+    Parameters
+    ----------
+    integrator : {"zoh", "rk4"}
+        ``zoh``: the exact update for an input held over the step
+        (``r += v dt + u dt^2 / 2``, ``v += u dt`` without drag).
+        ``rk4``: classical fourth-order Runge-Kutta with the input held; on
+        the drag-free model it equals ``zoh`` up to rounding.
+    drag : float, 1/s
+        Linear drag coefficient; 0 (the paper) for none.
+    """
+
+    params = (
+        Param("integrator", "-", "zoh: exact held-input update; rk4: Runge-Kutta 4", "zoh",
+              kind="str", choices=("zoh", "rk4")),
+        Param("drag", "1/s", "linear drag coefficient (0: none)", 0.0, lower=0.0),
+    )
+
+    def step(self, positions, velocities, acceleration, dt):
+        if self.integrator == "rk4":
+            return self._rk4(positions, velocities, acceleration, dt)
+        if self.drag == 0.0:
+            return (positions + velocities * dt + acceleration * (dt * dt / 2.0),
+                    velocities + acceleration * dt)
+        c = self.drag
+        decay = math.exp(-c * dt)
+        phi1 = (1.0 - decay) / c                 # integral of e^{-c s} over the step
+        phi2 = (dt - phi1) / c                   # integral of phi1(s)
+        return (positions + velocities * phi1 + acceleration * phi2,
+                velocities * decay + acceleration * phi1)
+
+    def _rk4(self, r, v, u, dt):
+        c = self.drag
+
+        def f(vel):
+            return vel, u - c * vel
+
+        k1r, k1v = f(v)
+        k2r, k2v = f(v + 0.5 * dt * k1v)
+        k3r, k3v = f(v + 0.5 * dt * k2v)
+        k4r, k4v = f(v + dt * k3v)
+        return (r + dt / 6.0 * (k1r + 2.0 * k2r + 2.0 * k3r + k4r),
+                v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v))

@@ -1,0 +1,45 @@
+"""Actuation limits."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from formation.interfaces import Limits
+from formation.params import Param
+
+
+class NormClip(Limits):
+    """Clip each agent's acceleration to a 2-norm, direction kept; optional speed clip.
+
+    Parameters
+    ----------
+    max_acceleration : float or None, m/s^2
+        Largest acceleration norm (published: 2); ``null`` for none.
+    max_speed : float or None, m/s
+        Largest speed, enforced after each dynamics step by scaling the
+        velocity back onto the limit; ``null`` (the faithful paper model) for
+        none.
+    """
+
+    params = (
+        Param("max_acceleration", "m/s^2", "largest acceleration norm", 2.0, lower=0.0,
+              lower_open=True, optional=True),
+        Param("max_speed", "m/s", "largest speed (null: unlimited)", None, lower=0.0,
+              lower_open=True, optional=True),
+    )
+
+    def limit(self, acceleration, velocities):
+        if self.max_acceleration is None:
+            return acceleration, np.zeros(acceleration.shape[:2], dtype=bool)
+        norm = np.sqrt(np.sum(acceleration**2, axis=-1))
+        saturated = norm > self.max_acceleration
+        scaled = acceleration / np.where(saturated, norm, 1.0)[..., None] * self.max_acceleration
+        return np.where(saturated[..., None], scaled, acceleration), saturated
+
+    def limit_speed(self, velocities):
+        if self.max_speed is None:
+            return velocities
+        speed = np.sqrt(np.sum(velocities**2, axis=-1))
+        fast = speed > self.max_speed
+        scaled = velocities / np.where(fast, speed, 1.0)[..., None] * self.max_speed
+        return np.where(fast[..., None], scaled, velocities)

@@ -1,0 +1,197 @@
+"""Metrics: settling times and figures of merit, each streaming over observed steps."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from formation.interfaces import Metric, SettlingMetric
+from formation.params import Param
+
+
+def formation_velocity_error(velocities: np.ndarray, leader_velocity: np.ndarray) -> np.ndarray:
+    """The paper's error ``sqrt(sum_{i<j} |v_i - v_j|^2) + sqrt(sum_i |v_i - v_vl|^2)``.
+
+    Parameters
+    ----------
+    velocities : ndarray, shape (..., A, D)
+    leader_velocity : ndarray, shape (..., D)
+
+    Returns
+    -------
+    ndarray, shape (...,)
+    """
+    agents = velocities.shape[-2]
+    upper_i, upper_j = np.triu_indices(agents, k=1)
+    pair = velocities[..., upper_i, :] - velocities[..., upper_j, :]
+    spread = np.sqrt(np.sum(pair**2, axis=(-2, -1)))
+    lag = velocities - leader_velocity[..., None, :]
+    return spread + np.sqrt(np.sum(lag**2, axis=(-2, -1)))
+
+
+class PaperSettling(SettlingMetric):
+    """The paper's settling time, exactly as its published numbers were computed.
+
+    At every observed step: ``E`` is :func:`formation_velocity_error`. If the
+    leader has passed every obstacle and ``E < tolerance`` the run has settled
+    and stops. Otherwise, if a gain mode other than the first (cruise) is
+    active and ``E >= tolerance``, the settling time grows by ``dt``. So it
+    counts unsettled steps from the gain switch until the first settled step
+    after the leader passes the obstacle; positions never enter.
+
+    Parameters
+    ----------
+    tolerance : float, m/s
+        Settled when ``E`` is below this (published: 0.05 m/s).
+    """
+
+    result_name = "settling_time"
+    params = (Param("tolerance", "m/s", "settled when the velocity error is below this", 0.05,
+                    lower=0.0, lower_open=True),)
+
+    def error(self, positions, velocities, leader_position, leader_velocity):
+        return formation_velocity_error(velocities, leader_velocity)
+
+    def init_state(self, batch):
+        return {"value": np.zeros(batch), "done": np.zeros(batch, dtype=bool)}
+
+    def update(self, ctx, params, state, dt):
+        error = formation_velocity_error(ctx.velocities, ctx.leader_velocity)
+        settled = error < self.tolerance
+        state["done"] |= ctx.leader_passed & settled
+        counting = ~state["done"] & (ctx.mode > 0) & ~settled
+        state["value"][counting] += dt
+
+    def value(self, state):
+        return np.where(state["done"], state["value"], np.nan)
+
+    def done(self, state):
+        return state["done"]
+
+
+class HoldBandSettling(SettlingMetric):
+    """Standard settling time: the error enters a band and stays there for a hold time.
+
+    The clock starts at ``trigger``: the first step with a non-cruise gain
+    mode (``gain-switch``) or the leader's passage of the last obstacle
+    (``obstacle-passed``); if the gains never switch, at the passage. The run
+    has settled once ``E < tolerance`` has held for ``hold`` seconds in a row
+    after the passage; the settling time is the start of that stretch minus
+    the clock's start.
+
+    Parameters
+    ----------
+    tolerance : float, m/s
+        Band on the velocity error ``E``.
+    hold : float, s
+        How long ``E`` must stay inside the band.
+    trigger : {"gain-switch", "obstacle-passed"}
+        What starts the clock.
+    """
+
+    result_name = "settling_time"
+    params = (
+        Param("tolerance", "m/s", "band on the velocity error", 0.05, lower=0.0, lower_open=True),
+        Param("hold", "s", "time the error must stay in the band", 5.0, lower=0.0),
+        Param("trigger", "-", "what starts the clock", "gain-switch", kind="str",
+              choices=("gain-switch", "obstacle-passed")),
+    )
+
+    def error(self, positions, velocities, leader_position, leader_velocity):
+        return formation_velocity_error(velocities, leader_velocity)
+
+    def init_state(self, batch):
+        nan = np.full(batch, np.nan)
+        return {"switch": nan.copy(), "passage": nan.copy(), "entered": nan.copy(),
+                "value": nan.copy(), "done": np.zeros(batch, dtype=bool)}
+
+    def update(self, ctx, params, state, dt):
+        t = ctx.t
+        newly_switched = np.isnan(state["switch"]) & (ctx.mode > 0)
+        state["switch"][newly_switched] = t
+        newly_passed = np.isnan(state["passage"]) & ctx.leader_passed
+        state["passage"][newly_passed] = t
+        inside = ctx.leader_passed & (formation_velocity_error(ctx.velocities, ctx.leader_velocity)
+                                      < self.tolerance)
+        entering = inside & np.isnan(state["entered"])
+        state["entered"][entering] = t
+        state["entered"][~inside] = np.nan
+        # a small slack so that hold = n * dt is reached after n steps despite rounding
+        held = inside & ~state["done"] & (t - state["entered"] >= self.hold - 1e-9)
+        if self.trigger == "gain-switch":
+            start = np.where(np.isnan(state["switch"]), state["passage"], state["switch"])
+        else:
+            start = state["passage"]
+        state["value"][held] = (state["entered"] - start)[held]
+        state["done"] |= held
+
+    def done(self, state):
+        return state["done"]
+
+
+class MinAgentDistance(Metric):
+    """Smallest distance between two agents' centres over the run, in m."""
+
+    result_name = "min_agent_distance"
+    unit = "m"
+    sense = "max"
+
+    def init_state(self, batch):
+        return {"value": np.full(batch, np.inf)}
+
+    def update(self, ctx, params, state, dt):
+        np.minimum(state["value"], np.min(ctx.distances, axis=(1, 2)), out=state["value"])
+
+
+class MinObstacleClearance(Metric):
+    """Smallest distance from an agent's centre to an obstacle surface over the run, in m."""
+
+    result_name = "min_obstacle_distance"
+    unit = "m"
+    sense = "max"
+
+    def init_state(self, batch):
+        return {"value": np.full(batch, np.inf)}
+
+    def update(self, ctx, params, state, dt):
+        if ctx.clearance.shape[1]:
+            np.minimum(state["value"], np.min(ctx.clearance, axis=(1, 2)), out=state["value"])
+
+
+class SaturatedSteps(Metric):
+    """Number of agent-steps whose acceleration command was clipped."""
+
+    result_name = "saturated_steps"
+    unit = "agent-steps"
+
+    def init_state(self, batch):
+        return {"value": np.zeros(batch)}
+
+    def update(self, ctx, params, state, dt):
+        state["value"] += np.sum(ctx.saturated, axis=1)
+
+
+class PeakSpeed(Metric):
+    """Largest agent speed over the run, in m/s."""
+
+    result_name = "peak_speed"
+    unit = "m/s"
+
+    def init_state(self, batch):
+        return {"value": np.zeros(batch)}
+
+    def update(self, ctx, params, state, dt):
+        speed = np.sqrt(np.max(np.sum(ctx.velocities**2, axis=-1), axis=1))
+        np.maximum(state["value"], speed, out=state["value"])
+
+
+class ControlEffort(Metric):
+    """Integrated squared acceleration ``sum_k sum_i |u_i|^2 dt`` over the run, in m^2/s^3."""
+
+    result_name = "control_effort"
+    unit = "m^2/s^3"
+
+    def init_state(self, batch):
+        return {"value": np.zeros(batch)}
+
+    def update(self, ctx, params, state, dt):
+        state["value"] += np.sum(ctx.acceleration**2, axis=(1, 2)) * dt

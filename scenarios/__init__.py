@@ -1,0 +1,1 @@
+"""Scenarios bundled with the package (``formation simulate paper``)."""
