@@ -6,12 +6,36 @@ The public API::
     scenario = formation.load_scenario("paper")          # a file or a bundled name
     result = formation.simulate(scenario, design=[[20, 30, 50, 20, 30, 50]])
     result.settling_time, result.feasible, result.min_agent_distance
+
+Names are imported on first use, so ``import formation`` (and ``formation
+--help``) stays fast.
 """
 
-from .api import SimulationResult, simulate
-from .errors import DesignError, FormationError, PluginError, ScenarioError
-from .scenario import Scenario, bundled_names, load_scenario
+from importlib import import_module
 
-__all__ = ["load_scenario", "simulate", "Scenario", "SimulationResult", "bundled_names",
-           "FormationError", "ScenarioError", "PluginError", "DesignError"]
 __version__ = "0.1.0"
+
+_EXPORTS = {
+    "load_scenario": "formation.scenario",
+    "bundled_names": "formation.scenario",
+    "Scenario": "formation.scenario",
+    "simulate": "formation.api",
+    "SimulationResult": "formation.api",
+    "FormationError": "formation.errors",
+    "ScenarioError": "formation.errors",
+    "PluginError": "formation.errors",
+    "DesignError": "formation.errors",
+}
+__all__ = list(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        value = getattr(import_module(_EXPORTS[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'formation' has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(list(globals()) + __all__)

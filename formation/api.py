@@ -33,6 +33,9 @@ class SimulationResult:
         Every metric by name (the four above included).
     steps : ndarray of int
         Observed steps before the run stopped.
+    partial : ndarray
+        The settling time counted so far when the run stopped, defined for
+        every candidate (the censored figure of a failed or unsettled run).
     duration : ndarray
         Simulated time before the run stopped, s.
     traces : list of Trace or None
@@ -46,6 +49,7 @@ class SimulationResult:
     settled: np.ndarray
     steps: np.ndarray
     duration: np.ndarray
+    partial: np.ndarray
     traces: list[Trace] | None = None
     units: dict[str, str] = field(default_factory=dict)
 
@@ -106,4 +110,5 @@ def simulate(scenario: Scenario, design=None, record: bool = False) -> Simulatio
     feasible = np.array([f is None for f in outcome.failure])
     units = {m.result_name: m.unit for m in scenario.model.all_metrics}
     return SimulationResult(batch, outcome.metrics, feasible, outcome.failure, outcome.settled,
-                            outcome.steps, outcome.steps * scenario.model.dt, outcome.traces, units)
+                            outcome.steps, outcome.steps * scenario.model.dt, outcome.partial,
+                            outcome.traces, units)

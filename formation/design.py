@@ -60,6 +60,8 @@ class DesignVariable:
     lower, upper, initial : float
         Bounds and starting point, raw.
     target : Target
+    fd_step : float or None
+        Relative forward-difference step for gradient methods.
     """
 
     name: str
@@ -69,6 +71,7 @@ class DesignVariable:
     upper: float
     initial: float
     target: Target
+    fd_step: float | None = None
 
     @property
     def unit(self) -> str:
@@ -108,6 +111,11 @@ class DesignMap:
     @property
     def initial(self) -> np.ndarray:
         return np.array([v.initial for v in self.variables], dtype=np.float64)
+
+    @property
+    def fd_steps(self) -> np.ndarray:
+        """Relative finite-difference steps, ``nan`` where the scenario gives none."""
+        return np.array([np.nan if v.fd_step is None else v.fd_step for v in self.variables])
 
     @property
     def scales(self) -> np.ndarray:

@@ -26,6 +26,7 @@ Step orders
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,6 +35,7 @@ from .interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, L
                          Metric, Obstacle, SettlingMetric, StepContext)
 
 ORDERS = ("paper", "standard")
+ENGINES = ("auto", "numpy", "fast")
 
 
 @dataclass
@@ -67,6 +69,8 @@ class Model:
     dt: float
     steps: int
     order: str = "standard"
+    settling_cap: float | None = None
+    """Stop a candidate once its settling metric's partial value reaches this (s)."""
 
     @property
     def all_metrics(self) -> list[Metric]:
@@ -151,6 +155,7 @@ class Outcome:
     settled: np.ndarray
     failure: list
     steps: np.ndarray
+    partial: np.ndarray
     traces: list | None = None
 
 
@@ -179,6 +184,7 @@ class _Run:
         self.radii = np.array([o.radius for o in model.obstacles], dtype=np.float64)
         self.final_metrics = {m.result_name: np.full(batch, np.nan) for m in model.all_metrics}
         self.settled = np.zeros(batch, dtype=bool)
+        self.partial = np.full(batch, np.nan)
         self.failure: list = [None] * batch
         self.steps = np.zeros(batch, dtype=np.int64)
         self.record = [] if record else None
@@ -243,6 +249,8 @@ class _Run:
         failed = reason >= 0
         settled = model.settling.done(self.metric_states[0]) & ~failed
         finished = failed | settled
+        if model.settling_cap is not None:
+            finished |= model.settling.partial(self.metric_states[0]) >= model.settling_cap
         if self.record is not None:
             self.record.append((self.alive.copy(), ctx))
         if finished.any():
@@ -263,8 +271,10 @@ class _Run:
         index = self.alive[mask]
         for metric, state in zip(self.model.all_metrics, self.metric_states):
             self.final_metrics[metric.result_name][index] = metric.value(state)[mask]
+        self.partial[index] = self.model.settling.partial(self.metric_states[0])[mask]
 
     def settled_value_mask(self, index, failed) -> None:
+        """A failed run has no settling time, whatever its metric says."""
         name = self.model.settling.result_name
         self.final_metrics[name][index[failed]] = np.nan
 
@@ -279,7 +289,8 @@ class _Run:
         self.metric_states = [{k: v[keep] for k, v in s.items()} for s in self.metric_states]
 
 
-def run(model: Model, params: CandidateParams, record: bool = False) -> Outcome:
+def run(model: Model, params: CandidateParams, record: bool = False,
+        engine: str = "auto") -> Outcome:
     """Simulate every candidate of ``params`` on ``model``.
 
     Parameters
@@ -290,6 +301,12 @@ def run(model: Model, params: CandidateParams, record: bool = False) -> Outcome:
     record : bool
         Keep every observed step of every candidate (memory grows with
         ``steps * B * A * D``).
+    engine : {"auto", "numpy", "fast"}
+        ``auto``: the compiled fast path (:mod:`formation.fast`) when nothing
+        is recorded, every component has a kernel and the environment
+        variable ``FORMATION_ENGINE`` is not ``numpy``; else this numpy path.
+        ``fast``: the compiled path or a ``ValueError`` naming what has no
+        kernel. ``numpy``: always this path.
 
     Returns
     -------
@@ -297,6 +314,18 @@ def run(model: Model, params: CandidateParams, record: bool = False) -> Outcome:
     """
     if model.order not in ORDERS:
         raise ValueError(f"order must be one of {ORDERS}, got {model.order!r}")
+    # --- fast-path dispatch (formation/fast.py) ---------------------------------
+    if engine not in ENGINES:
+        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
+    if engine == "fast" and record:
+        raise ValueError("engine='fast' does not record traces; use engine='numpy' with record=True")
+    if engine == "fast" or (engine == "auto" and not record
+                            and os.environ.get("FORMATION_ENGINE", "").strip().lower() != "numpy"):
+        from . import fast
+
+        if engine == "fast" or fast.supports(model):
+            return fast.run(model, params)  # raises ValueError naming a component without a kernel
+    # --- end of fast-path dispatch ----------------------------------------------
     state = _Run(model, params, record)
     step_fn = _paper_step if model.order == "paper" else _standard_step
     ctx = state.context(0, state.positions, state.velocities)
@@ -316,7 +345,8 @@ def run(model: Model, params: CandidateParams, record: bool = False) -> Outcome:
         state.store_metrics(np.ones(len(state.alive), dtype=bool))
         state.final_metrics[model.settling.result_name][state.alive] = np.nan
     traces = _assemble(model, state.record, params.batch) if record else None
-    return Outcome(state.final_metrics, state.settled, state.failure, state.steps, traces)
+    return Outcome(state.final_metrics, state.settled, state.failure, state.steps, state.partial,
+                   traces)
 
 
 def _paper_step(state: _Run, ctx: StepContext, step: int):

@@ -313,6 +313,14 @@ class FailureCheck(Component, ABC):
     def failed(self, ctx: StepContext) -> np.ndarray:
         """Bool array (B,): this candidate violates the condition at this step."""
 
+    def margin(self, metrics: Mapping[str, np.ndarray]) -> np.ndarray | None:
+        """A continuous constraint ``g <= 0`` from the run's final metrics, or ``None``.
+
+        Optimisers that see failures as constraints use it instead of the
+        bare pass/fail; ``g > 0`` must hold for every run this check fails.
+        """
+        return None
+
 
 class Metric(Component, ABC):
     """A streaming per-candidate figure of merit.
@@ -345,13 +353,23 @@ class Metric(Component, ABC):
 class SettlingMetric(Metric, ABC):
     """A metric that decides when a run has settled; ``value`` is the time in s.
 
-    ``error(velocities, leader_velocity)`` gives the formation error signal
+    ``error(positions, velocities, leader_position, leader_velocity)`` gives
+    the formation error signal
     that is compared with the tolerance; it is also used to plot the error over
     a recorded run.
     """
 
     stops = True
     unit = "s"
+
+    def partial(self, state: dict[str, np.ndarray]) -> np.ndarray:
+        """Settling time counted so far, (B,): defined even when not settled.
+
+        Used to censor runs (a time cap stops a candidate once this reaches
+        the cap) and as the objective of failed or never-settled runs when an
+        optimiser sees failures as constraints. Never decreases.
+        """
+        return np.where(np.isnan(self.value(state)), 0.0, self.value(state))
 
     @abstractmethod
     def error(self, positions: np.ndarray, velocities: np.ndarray, leader_position: np.ndarray,

@@ -22,13 +22,15 @@ from .engine import ORDERS, CandidateParams, Model
 from .errors import ScenarioError
 from .initial import build_initial
 from .interfaces import SettlingMetric
+from .objective import parse_objective
 from .params import REQUIRED, Param
 from .registry import suggest
 from .validate import Where
 from .yamlio import LocatedDict, LocatedList, load_text, load_value
 
 SECTIONS = ("name", "description", "time", "agents", "dynamics", "leader", "obstacles",
-            "controller", "limits", "checks", "settling", "metrics", "design", "references")
+            "controller", "limits", "checks", "settling", "metrics", "design", "objective",
+            "references")
 NAME = Param("name", "-", "scenario name", REQUIRED, kind="str")
 DESCRIPTION = Param("description", "-", "what the scenario is for", "", kind="str")
 TIME = (
@@ -48,6 +50,8 @@ DESIGN = (
     Param("lower", "-", "lower bound (raw)", REQUIRED),
     Param("upper", "-", "upper bound (raw)", REQUIRED),
     Param("initial", "-", "initial value (raw)", REQUIRED),
+    Param("fd_step", "-", "relative forward-difference step for gradient methods, "
+          "h = fd_step * max(|x|, 1)", None, lower=0.0, lower_open=True, optional=True),
 )
 DEFAULT_METRICS = ("min-agent-distance", "min-obstacle-clearance", "saturated-steps", "peak-speed",
                    "control-effort")
@@ -73,11 +77,13 @@ class Scenario:
     gains : dict
         ``gains[mode][term_id][gain_name]`` -> effective value.
     design : DesignMap
+    objective : ObjectiveSpec
+        What an optimiser minimises and how failures count.
     references : list of dict
         Published design vectors and figures (``label``, ``design``, ``published``).
     """
 
-    def __init__(self, name, source, tree, model, modes, gains, design, references):
+    def __init__(self, name, source, tree, model, modes, gains, design, objective, references):
         self.name = name
         self.source = source
         self.tree = tree
@@ -85,6 +91,7 @@ class Scenario:
         self.modes = modes
         self.gains = gains
         self.design = design
+        self.objective = objective
         self.references = references
 
     def __repr__(self) -> str:
@@ -231,7 +238,7 @@ def _split_path(path: str) -> list:
 def _apply_override(tree: LocatedDict, path: str, value: Any, source: str) -> None:
     parts = _split_path(path)
     node: Any = tree
-    origin = f"--set {path}"
+    origin = "--set"
     for depth, part in enumerate(parts[:-1]):
         here = ".".join(map(str, parts[:depth + 1]))
         if isinstance(node, list):
@@ -311,8 +318,10 @@ def build(tree: LocatedDict, source: str) -> Scenario:
                   positions, velocities, dt, steps, order)
     design = _design(w, tree, model, schedule.modes)
     _resolve_gains(w, tree, model, gains, design, schedule.modes)
+    objective = parse_objective(w, tree, [m.result_name for m in model.all_metrics])
     references = _references(w, tree, design)
-    return Scenario(name, source, _plain(tree), model, schedule.modes, gains, design, references)
+    return Scenario(name, source, _plain(tree), model, schedule.modes, gains, design, objective,
+                    references)
 
 
 def _check_dim(w: Where, node, path, component, dim) -> None:
@@ -427,7 +436,7 @@ def _design(w: Where, tree, model: Model, modes) -> DesignMap:
         if not isinstance(item, dict):
             raise w.error(items, i, path, "expected a mapping with name, sets, lower, upper, initial")
         w.keys(item, path, [p.name for p in DESIGN])
-        name, sets, scale, lower, upper, initial = (w.field(item, p, path) for p in DESIGN)
+        name, sets, scale, lower, upper, initial, fd_step = (w.field(item, p, path) for p in DESIGN)
         if name in names:
             raise w.error(item, "name", f"{path}.name", f"design variable {name!r} is declared twice")
         names.add(name)
@@ -443,7 +452,7 @@ def _design(w: Where, tree, model: Model, modes) -> DesignMap:
             except ValueError:
                 raise w.error(item, bound, f"{path}.{bound}", f"{sets} must be "
                               f"{target.param.interval()} after scaling by {scale:g}") from None
-        variables.append(DesignVariable(name, sets, scale, lower, upper, initial, target))
+        variables.append(DesignVariable(name, sets, scale, lower, upper, initial, target, fd_step))
     return DesignMap(variables)
 
 

@@ -84,27 +84,55 @@ def _construct_int(loader, node):
     return value
 
 
+def _stack(loader) -> list:
+    """Keys and indices from the document root to the node being built (for messages)."""
+    stack = getattr(loader, "_located_path", None)
+    if stack is None:
+        stack = loader._located_path = []
+    return stack
+
+
+def _dotted(parts) -> str:
+    out = ""
+    for part in parts:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
 def _construct_mapping(loader, node):
     loader.flatten_mapping(node)
     result = LocatedDict()
     result.line = node.start_mark.line + 1
+    stack = _stack(loader)
     for key_node, value_node in node.value:
         key = loader.construct_object(key_node, deep=True)
         line = key_node.start_mark.line + 1
         try:
             hash(key)
         except TypeError:
-            raise ScenarioError("mapping keys must be plain scalars", line=line) from None
+            raise ScenarioError("mapping keys must be plain scalars", path=_dotted(stack),
+                                line=line) from None
         if key in result:
             raise ScenarioError(f"duplicate key {key!r} (first given on line {result.lines[key]})",
-                                path=str(key), line=line)
-        result[key] = loader.construct_object(value_node, deep=True)
+                                path=_dotted([*stack, key]), line=line)
+        stack.append(key)
+        try:
+            result[key] = loader.construct_object(value_node, deep=True)
+        finally:
+            stack.pop()
         result.lines[key] = line
     return result
 
 
 def _construct_sequence(loader, node):
-    result = LocatedList(loader.construct_object(child, deep=True) for child in node.value)
+    stack = _stack(loader)
+    result = LocatedList()
+    for index, child in enumerate(node.value):
+        stack.append(index)
+        try:
+            result.append(loader.construct_object(child, deep=True))
+        finally:
+            stack.pop()
     result.line = node.start_mark.line + 1
     result.lines = [child.start_mark.line + 1 for child in node.value]
     return result

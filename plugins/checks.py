@@ -24,6 +24,9 @@ class AgentSeparation(FailureCheck):
     def failed(self, ctx):
         return np.min(ctx.distances, axis=(1, 2)) < self.min_distance
 
+    def margin(self, metrics):
+        return self.min_distance - metrics["min_agent_distance"]
+
 
 class ObstacleClearance(FailureCheck):
     """An agent's centre closer than ``min_clearance`` to an obstacle's surface.
@@ -43,6 +46,9 @@ class ObstacleClearance(FailureCheck):
         if ctx.clearance.shape[1] == 0:
             return np.zeros(ctx.batch, dtype=bool)
         return np.min(ctx.clearance, axis=(1, 2)) < self.min_clearance
+
+    def margin(self, metrics):
+        return self.min_clearance - metrics["min_obstacle_distance"]
 
 
 class FiniteState(FailureCheck):

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from typing import ClassVar
 
 import numpy as np
 
@@ -29,6 +30,14 @@ class DoubleIntegrator(Dynamics):
               kind="str", choices=("zoh", "rk4")),
         Param("drag", "1/s", "linear drag coefficient (0: none)", 0.0, lower=0.0),
     )
+    #: configurations formation.testing checks
+    conformance_params: ClassVar = [{}, {"integrator": "rk4"}, {"drag": 0.5},
+                                    {"integrator": "rk4", "drag": 0.5}]
+
+    @property
+    def conformance_dissipative(self) -> bool:
+        """With drag, zero input does not keep velocity (read by formation.testing)."""
+        return self.drag > 0.0
 
     def step(self, positions, velocities, acceleration, dt):
         if self.integrator == "rk4":

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from formation.interfaces import Leader
@@ -23,6 +25,11 @@ class ConstantVelocityLeader(Leader):
         Param("start", "m", "position at t = 0", REQUIRED, kind="vector"),
         Param("velocity", "m/s", "constant velocity", REQUIRED, kind="vector"),
     )
+    #: sample parameters for formation.testing (2-D as published, and 3-D)
+    conformance_params: ClassVar = [
+        {"start": [-50.0, -50.0], "velocity": [5.0, 5.0]},
+        {"start": [0.0, 10.0, 5.0], "velocity": [1.0, -2.0, 0.5]},
+    ]
 
     def validate(self):
         if len(self.start) != len(self.velocity):
@@ -60,6 +67,11 @@ class WaypointLeader(Leader):
         Param("after_end", "-", "past the last waypoint: continue along the last leg or stop",
               "continue", kind="str", choices=("continue", "stop")),
     )
+    #: sample parameters for formation.testing
+    conformance_params: ClassVar = [
+        {"waypoints": [[0.0, 0.0], [30.0, 0.0], [30.0, 40.0]], "speed": 2.5},
+        {"waypoints": [[0.0, 0.0, 0.0], [10.0, 10.0, 5.0]], "speed": 1.0, "after_end": "stop"},
+    ]
 
     def validate(self):
         points = self.waypoints

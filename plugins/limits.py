@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from formation.interfaces import Limits
@@ -27,6 +29,9 @@ class NormClip(Limits):
         Param("max_speed", "m/s", "largest speed (null: unlimited)", None, lower=0.0,
               lower_open=True, optional=True),
     )
+    #: configurations formation.testing checks
+    conformance_params: ClassVar = [{}, {"max_acceleration": 2.0, "max_speed": 10.0},
+                                    {"max_acceleration": None}]
 
     def limit(self, acceleration, velocities):
         if self.max_acceleration is None:

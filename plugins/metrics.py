@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from formation.interfaces import Metric, SettlingMetric
@@ -22,9 +24,12 @@ def formation_velocity_error(velocities: np.ndarray, leader_velocity: np.ndarray
     """
     agents = velocities.shape[-2]
     upper_i, upper_j = np.triu_indices(agents, k=1)
-    pair = velocities[..., upper_i, :] - velocities[..., upper_j, :]
+    # Fancy indexing returns a non-C-ordered array, and a reduction over a
+    # non-contiguous block sums in an order that depends on the batch size;
+    # contiguous copies make every candidate's sum the same alone or batched.
+    pair = np.ascontiguousarray(velocities[..., upper_i, :] - velocities[..., upper_j, :])
     spread = np.sqrt(np.sum(pair**2, axis=(-2, -1)))
-    lag = velocities - leader_velocity[..., None, :]
+    lag = np.ascontiguousarray(velocities - leader_velocity[..., None, :])
     return spread + np.sqrt(np.sum(lag**2, axis=(-2, -1)))
 
 
@@ -64,6 +69,9 @@ class PaperSettling(SettlingMetric):
     def value(self, state):
         return np.where(state["done"], state["value"], np.nan)
 
+    def partial(self, state):
+        return state["value"].copy()
+
     def done(self, state):
         return state["done"]
 
@@ -95,6 +103,9 @@ class HoldBandSettling(SettlingMetric):
         Param("trigger", "-", "what starts the clock", "gain-switch", kind="str",
               choices=("gain-switch", "obstacle-passed")),
     )
+    #: configurations formation.testing checks
+    conformance_params: ClassVar = [{}, {"hold": 1.0, "trigger": "obstacle-passed"},
+                                    {"hold": 0.0, "tolerance": 0.5}]
 
     def error(self, positions, velocities, leader_position, leader_velocity):
         return formation_velocity_error(velocities, leader_velocity)
@@ -102,7 +113,7 @@ class HoldBandSettling(SettlingMetric):
     def init_state(self, batch):
         nan = np.full(batch, np.nan)
         return {"switch": nan.copy(), "passage": nan.copy(), "entered": nan.copy(),
-                "value": nan.copy(), "done": np.zeros(batch, dtype=bool)}
+                "value": nan.copy(), "elapsed": np.zeros(batch), "done": np.zeros(batch, dtype=bool)}
 
     def update(self, ctx, params, state, dt):
         t = ctx.t
@@ -123,6 +134,11 @@ class HoldBandSettling(SettlingMetric):
             start = state["passage"]
         state["value"][held] = (state["entered"] - start)[held]
         state["done"] |= held
+        running = ~state["done"] & ~np.isnan(start)
+        state["elapsed"][running] = t - start[running]
+
+    def partial(self, state):
+        return np.where(state["done"], state["value"], state["elapsed"])
 
     def done(self, state):
         return state["done"]

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from formation.interfaces import Obstacle
@@ -23,6 +25,11 @@ class Circle(Obstacle):
         Param("center", "m", "centre (x, y)", REQUIRED, kind="vector"),
         Param("radius", "m", "radius of the surface", REQUIRED, lower=0.0),
     )
+    #: sample parameters for formation.testing (a 2-D circle, and a 3-D cylinder)
+    conformance_params: ClassVar = [
+        {"center": [0.0, 0.0], "radius": 20.0},
+        {"center": [3.0, -2.0, 1.0], "radius": 1.5},
+    ]
 
     def validate(self):
         if len(self.center) not in (2, 3):

@@ -8,6 +8,8 @@ k_obs e_obs``; the signs are built into the terms below.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from formation.interfaces import ControllerTerm, column
@@ -131,6 +133,8 @@ class ObstaclePowerRepulsion(ControllerTerm):
         Param("measure", "-", "distance from the obstacle's center or its surface", "center",
               kind="str", choices=("center", "surface")),
     )
+    #: configurations formation.testing checks
+    conformance_params: ClassVar = [{}, {"measure": "surface", "power": 2.0, "reach": 10.0}]
 
     def acceleration(self, ctx, params):
         distance = ctx.obstacle_distance

@@ -56,13 +56,14 @@ checks:
   - {kind: finite-state}
 settling: {kind: paper-settling, tolerance: 0.05}
 
+# fd_step: the paper's fmincon finite-difference steps, h = fd_step * max(|x|, 1).
 design:
-  - {name: x1, sets: controller.gains.avoidance.inter_agent_repulsion, scale: 1.0,  lower: 0, upper: 100, initial: 20}
-  - {name: x2, sets: controller.gains.avoidance.inter_agent_velocity,  scale: 0.1,  lower: 0, upper: 100, initial: 30}
-  - {name: x3, sets: controller.gains.avoidance.leader_spring,         scale: 0.01, lower: 0, upper: 100, initial: 50}
-  - {name: x4, sets: controller.gains.avoidance.leader_velocity,       scale: 0.1,  lower: 0, upper: 100, initial: 20}
-  - {name: x5, sets: controller.gains.avoidance.obstacle,              scale: 1.0,  lower: 0, upper: 100, initial: 30}
-  - {name: x6, sets: controller.schedule.switch_distance,              scale: 1.0,  lower: 20, upper: 572.958, initial: 50}
+  - {name: x1, sets: controller.gains.avoidance.inter_agent_repulsion, scale: 1.0,  lower: 0, upper: 100, initial: 20, fd_step: 0.01}
+  - {name: x2, sets: controller.gains.avoidance.inter_agent_velocity,  scale: 0.1,  lower: 0, upper: 100, initial: 30, fd_step: 0.1}
+  - {name: x3, sets: controller.gains.avoidance.leader_spring,         scale: 0.01, lower: 0, upper: 100, initial: 50, fd_step: 0.1}
+  - {name: x4, sets: controller.gains.avoidance.leader_velocity,       scale: 0.1,  lower: 0, upper: 100, initial: 20, fd_step: 0.1}
+  - {name: x5, sets: controller.gains.avoidance.obstacle,              scale: 1.0,  lower: 0, upper: 100, initial: 30, fd_step: 0.01}
+  - {name: x6, sets: controller.schedule.switch_distance,              scale: 1.0,  lower: 20, upper: 572.958, initial: 50, fd_step: 0.01}
 
 # The paper's design vectors and its published figures, to compare against.
 references:

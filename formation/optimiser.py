@@ -1,0 +1,135 @@
+"""The optimiser contract and the driver that runs one on a :class:`Problem`.
+
+An optimiser plug-in (group ``formation.optimisers``) subclasses
+:class:`Optimiser`, declares its options as ``params`` (stored verbatim,
+settable from the command line) and implements one method, :meth:`search`,
+which calls ``problem.evaluate`` with batches ``(B, n)`` until it converges or
+the problem raises :class:`~formation.problem.BudgetExhausted`. It must draw
+every random number from the ``rng`` it is given, so the same seed gives the
+same run bit for bit. It never sees scenarios, terms or the engine: only the
+problem's bounds, initial point, evaluations and constraints.
+
+Local methods set ``local = True``; the driver then runs them from
+``starts`` points (the scenario's initial point first, then seeded uniform
+draws within the bounds), sharing the budget equally.
+"""
+
+from __future__ import annotations
+
+import time
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+from typing import ClassVar
+
+import numpy as np
+
+from .interfaces import Component
+from .params import Param
+from .problem import BudgetExhausted, Problem
+
+
+class Optimiser(Component, ABC):
+    """Base of every optimiser plug-in.
+
+    Class attributes
+    ----------------
+    local : bool
+        A local method started from a point (multistart applies).
+    sees_constraints : bool
+        Handles ``problem.constrained`` constraints itself; otherwise it is
+        given ``problem.merit`` (penalised) values.
+    """
+
+    local: ClassVar[bool] = False
+    sees_constraints: ClassVar[bool] = False
+
+    @abstractmethod
+    def search(self, problem: Problem, x0: np.ndarray, budget: int, rng: np.random.Generator):
+        """Minimise from ``x0`` (n,) using at most ``budget`` evaluations.
+
+        Returns the point the method itself would return (n,), or ``None``;
+        the study reports the best *evaluated* point either way.
+        """
+
+
+LOCAL_PARAMS = (Param("starts", "-", "number of starting points (the initial point first, then "
+                      "seeded uniform draws)", 1, kind="int", lower=1),)
+
+
+@dataclass
+class OptimisationResult:
+    """What a run found.
+
+    Attributes
+    ----------
+    best_design : ndarray (n,)
+        Best evaluated point (feasible first, then lowest objective).
+    best_objective : float
+    feasible : bool
+    evaluations : int
+    returned : list of ndarray
+        The point each start's method returned (may differ from the best
+        evaluated one, as the paper's fmincon did).
+    history : ndarray
+        Best objective after each evaluation (for convergence plots).
+    wall_time : float
+        Seconds.
+    """
+
+    best_design: np.ndarray
+    best_objective: float
+    feasible: bool
+    evaluations: int
+    returned: list
+    history: np.ndarray
+    wall_time: float
+
+
+def optimise(problem: Problem, optimiser: Optimiser, seed: int) -> OptimisationResult:
+    """Run ``optimiser`` on ``problem`` with the problem's budget and ``seed``."""
+    if problem.budget is None:
+        raise ValueError("an optimisation needs a budget (Problem(budget=N))")
+    rng = np.random.default_rng(seed)
+    starts = getattr(optimiser, "starts", 1) if optimiser.local else 1
+    points = [problem.x0] + [rng.uniform(problem.lower, problem.upper) for _ in range(starts - 1)]
+    begin = time.perf_counter()
+    returned = []
+    for k, x0 in enumerate(points):
+        share = int(problem.remaining) // (starts - k)
+        if share <= 0:
+            break
+        stop_at = problem.evaluations + share
+        try:
+            returned.append(optimiser.search(_Slice(problem, stop_at), x0, share, rng))
+        except BudgetExhausted:
+            returned.append(None)
+        if problem.remaining <= 0:
+            break
+    best = problem.best
+    return OptimisationResult(best.design, best.objective, best.feasible, problem.evaluations,
+                              returned, np.array(problem.history), time.perf_counter() - begin)
+
+
+class _Slice:
+    """The problem as one start of a multistart sees it: a budget ending at ``stop_at``."""
+
+    def __init__(self, problem: Problem, stop_at: int):
+        self._problem = problem
+        self._stop_at = stop_at
+
+    def __getattr__(self, name):
+        return getattr(self._problem, name)
+
+    @property
+    def remaining(self):
+        return self._stop_at - self._problem.evaluations
+
+    def evaluate(self, design):
+        design = np.atleast_2d(design)
+        room = self.remaining
+        if room <= 0:
+            raise BudgetExhausted
+        result = self._problem.evaluate(design[:room])
+        if room < len(design):
+            raise BudgetExhausted
+        return result

@@ -1,0 +1,275 @@
+"""One optimisation problem derived from a scenario, evaluated in batches.
+
+The problem knows the design vector (names, bounds, scales, initial point)
+and the scenario's objective section; every optimiser consumes it the same
+way: ``evaluate(X)`` with ``X`` shaped ``(B, n)`` simulates the whole batch in
+one call of the engine. The problem enforces the evaluation budget, records
+every evaluation (design, objective, constraints, feasibility, failure
+reason, wall time) and keeps the best point seen. It knows nothing of pymoo
+or scipy: optimiser plug-ins adapt it.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .api import simulate
+from .objective import ObjectiveSpec
+from .scenario import Scenario
+
+
+class BudgetExhausted(Exception):
+    """Raised by :meth:`Problem.evaluate` once the evaluation budget is spent."""
+
+
+@dataclass
+class Evaluation:
+    """Results of one batch, every array with leading dimension B.
+
+    Attributes
+    ----------
+    design : ndarray, shape (B, n)
+    objective : ndarray, shape (B,)
+        What the optimiser minimises (penalties applied in penalty mode).
+    constraints : ndarray, shape (B, m)
+        ``g <= 0`` when satisfied; ``m = 0`` in penalty mode.
+    feasible : ndarray of bool, shape (B,)
+        No failure and every constraint satisfied.
+    failure : list of (str or None)
+    settled : ndarray of bool
+    metrics : dict of str to ndarray (B,)
+    wall_time : ndarray, shape (B,)
+        Seconds of the batch's simulation, shared equally.
+    """
+
+    design: np.ndarray
+    objective: np.ndarray
+    constraints: np.ndarray
+    feasible: np.ndarray
+    failure: list
+    settled: np.ndarray
+    metrics: dict[str, np.ndarray]
+    wall_time: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.objective)
+
+    def take(self, rows) -> "Evaluation":
+        rows = np.asarray(rows)
+        return Evaluation(self.design[rows], self.objective[rows], self.constraints[rows],
+                          self.feasible[rows], [self.failure[i] for i in rows], self.settled[rows],
+                          {k: v[rows] for k, v in self.metrics.items()}, self.wall_time[rows])
+
+
+@dataclass
+class Best:
+    """The best evaluation so far: feasible first, then lowest objective."""
+
+    design: np.ndarray | None = None
+    objective: float = np.inf
+    feasible: bool = False
+    violation: float = np.inf
+    evaluation: int = -1
+
+    def offer(self, design, objective, feasible, violation, index) -> bool:
+        better = (feasible and (not self.feasible or objective < self.objective)) or (
+            not feasible and not self.feasible and (violation, objective) < (self.violation, self.objective))
+        if better:
+            self.design, self.objective, self.feasible = design.copy(), float(objective), bool(feasible)
+            self.violation, self.evaluation = float(violation), index
+        return better
+
+
+@dataclass
+class Problem:
+    """The optimisation problem of a scenario.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    budget : int or None
+        Largest number of evaluations; ``None`` for no limit.
+    spec : ObjectiveSpec, optional
+        Defaults to ``scenario.objective``.
+    listeners : list of callable
+        Called as ``listener(problem, evaluation, first_index)`` after each batch
+        (recording to disk, progress bars).
+    cache : dict, optional
+        Evaluations already made (``tuple(x) -> row`` from a previous run):
+        returned without simulating, so an interrupted deterministic run
+        resumes where it stopped. They count towards the budget.
+    """
+
+    scenario: Scenario
+    budget: int | None = None
+    spec: ObjectiveSpec | None = None
+    listeners: list = field(default_factory=list)
+    cache: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.spec is None:
+            self.spec = self.scenario.objective
+        if self.spec.cap is not None:  # a censored copy: the caller's scenario is left as it was
+            self.scenario = copy.copy(self.scenario)
+            self.scenario.model = dataclasses.replace(self.scenario.model, settling_cap=self.spec.cap)
+        model = self.scenario.model
+        self._sense = {m.result_name: m.sense for m in model.all_metrics}
+        self.evaluations = 0
+        self.best = Best()
+        self.history: list[float] = []   # best objective after each evaluation
+
+    # -- the design space ----------------------------------------------------
+    @property
+    def n_var(self) -> int:
+        return len(self.scenario.design)
+
+    @property
+    def names(self) -> list[str]:
+        return self.scenario.design.names
+
+    @property
+    def lower(self) -> np.ndarray:
+        return self.scenario.design.lower
+
+    @property
+    def upper(self) -> np.ndarray:
+        return self.scenario.design.upper
+
+    @property
+    def x0(self) -> np.ndarray:
+        return self.scenario.design.initial
+
+    @property
+    def constrained(self) -> bool:
+        return self.spec.failure == "constraint"
+
+    @property
+    def constraint_names(self) -> list[str]:
+        """One name per column of ``Evaluation.constraints`` (empty in penalty mode)."""
+        if not self.constrained:
+            return []
+        names = [f"{c.reason} margin" if c.margin is not None else c.reason
+                 for c in self.scenario.model.checks]
+        names.append("settled")
+        for bound in self.spec.constraints:
+            if bound.min is not None:
+                names.append(f"{bound.metric} >= {bound.min:g}")
+            if bound.max is not None:
+                names.append(f"{bound.metric} <= {bound.max:g}")
+        return names
+
+    @property
+    def remaining(self) -> float:
+        return np.inf if self.budget is None else self.budget - self.evaluations
+
+    # -- evaluation ------------------------------------------------------------
+    def evaluate(self, design) -> Evaluation:
+        """Evaluate a batch ``(B, n)`` (or one ``(n,)`` vector) in one engine call.
+
+        When the budget cannot hold the whole batch, the rows that fit are
+        evaluated and recorded, then :class:`BudgetExhausted` is raised.
+        """
+        design = np.atleast_2d(np.asarray(design, dtype=np.float64))
+        if self.remaining <= 0:
+            raise BudgetExhausted
+        fits = int(min(len(design), self.remaining))
+        result = self._evaluate_rows(design[:fits])
+        first = self.evaluations
+        self.evaluations += len(result)
+        for i in range(len(result)):
+            violation = float(np.sum(np.maximum(result.constraints[i], 0.0)))
+            self.best.offer(result.design[i], result.objective[i], result.feasible[i], violation, first + i)
+            self.history.append(self.best.objective)
+        for listener in self.listeners:
+            listener(self, result, first)
+        if fits < len(design):
+            raise BudgetExhausted
+        return result
+
+    def _evaluate_rows(self, design: np.ndarray) -> Evaluation:
+        keys = [tuple(row) for row in design]
+        fresh = [i for i, k in enumerate(keys) if k not in self.cache]
+        parts = {}
+        if fresh:
+            computed = self._simulate(design[fresh])
+            for j, i in enumerate(fresh):
+                parts[i] = computed.take([j])
+        for i, k in enumerate(keys):
+            if i not in parts:
+                parts[i] = self.cache[k]
+        return _concat([parts[i] for i in range(len(design))])
+
+    def _simulate(self, design: np.ndarray) -> Evaluation:
+        start = time.perf_counter()
+        result = simulate(self.scenario, design)
+        elapsed = time.perf_counter() - start
+        metrics = dict(result.metrics)
+        objective = self._objective(result)
+        constraints = self._constraints(result)
+        feasible = result.feasible & np.all(constraints <= 0.0, axis=1)
+        return Evaluation(result.design, objective, constraints, feasible, list(result.failure),
+                          result.settled, metrics, np.full(len(design), elapsed / len(design)))
+
+    def _objective(self, result) -> np.ndarray:
+        spec = self.spec
+        name = spec.metric
+        values = result.metrics[name].astype(np.float64)
+        if name == self.scenario.model.settling.result_name:
+            values = np.where(result.settled, values, result.partial)
+        if self._sense.get(name) == "max":
+            values = -values
+        if not self.constrained:
+            values = np.where(result.feasible, values, spec.penalty)
+        return values
+
+    def _constraints(self, result) -> np.ndarray:
+        if not self.constrained:
+            return np.zeros((len(result), 0))
+        columns = []
+        for check, reason in zip(self.scenario.model.checks, self._reasons()):
+            margin = check.margin(result.metrics)
+            fired = np.array([f == check.reason for f in result.failure])
+            if margin is None:
+                margin = np.where(fired, 1.0, -1.0)
+            else:  # a run this check failed violates it, whatever the margin says
+                margin = np.where(fired, np.maximum(margin, 1e-9), margin)
+            columns.append(np.nan_to_num(margin, nan=1.0, posinf=1.0, neginf=-1.0))
+        columns.append(np.where(result.settled, -1.0, 1.0))
+        for bound in self.spec.constraints:
+            values = np.nan_to_num(result.metrics[bound.metric], nan=-np.inf)
+            if bound.min is not None:
+                columns.append(np.nan_to_num(bound.min - values, posinf=1e10))
+            if bound.max is not None:
+                columns.append(np.nan_to_num(values - bound.max, neginf=-1e10, posinf=1e10))
+        return np.stack(columns, axis=1)
+
+    def _reasons(self):
+        return [c.reason for c in self.scenario.model.checks]
+
+    def merit(self, evaluation: Evaluation) -> np.ndarray:
+        """One number per row for optimisers that cannot see constraints.
+
+        Feasible rows keep their objective; infeasible rows score the penalty
+        plus their total violation, so a less violating point still ranks
+        better.
+        """
+        if not self.constrained:
+            return evaluation.objective
+        violation = np.sum(np.maximum(evaluation.constraints, 0.0), axis=1)
+        return np.where(evaluation.feasible, evaluation.objective, self.spec.penalty + violation)
+
+
+def _concat(parts: list[Evaluation]) -> Evaluation:
+    metrics = {k: np.concatenate([p.metrics[k] for p in parts]) for k in parts[0].metrics}
+    return Evaluation(np.concatenate([p.design for p in parts]),
+                      np.concatenate([p.objective for p in parts]),
+                      np.concatenate([p.constraints for p in parts]),
+                      np.concatenate([p.feasible for p in parts]),
+                      [f for p in parts for f in p.failure],
+                      np.concatenate([p.settled for p in parts]), metrics,
+                      np.concatenate([p.wall_time for p in parts]))
