@@ -1,7 +1,7 @@
 """Simulation rate of the batched engine on a scenario (default: the paper's).
 
 Draws random design vectors uniformly within the scenario's design bounds
-(seeded) and times ``formation.simulate`` on them in batches of each given
+(seeded) and times the engine (what ``formation.simulate`` runs) on them in batches of each given
 size. A batch of B runs ``max(B, --designs)`` designs (rounded up to a whole
 number of batches), so the batch-1 figure averages over several designs
 instead of timing one; every batch size starts from the same designs.
@@ -10,6 +10,11 @@ Usage::
 
     python benchmarks/sim_rate.py [--batches 1,256] [--seed 0] [--repeat N]
                                   [--designs 8] [--scenario paper]
+                                  [--engines numpy,fast]
+
+Each engine (``formation.engine.run(..., engine=...)``: ``numpy``, the
+batched numpy loop; ``fast``, the compiled path of ``formation.fast``;
+``auto``, what ``formation.simulate`` picks) is timed on the same designs.
 
 Columns: simulations per second; observed steps simulated in all and per
 simulation; wall time per candidate-step (one candidate advanced by one
@@ -28,6 +33,7 @@ import time
 import numpy as np
 
 import formation
+from formation.engine import ENGINES, run
 
 
 def parse_batches(text: str) -> list[int]:
@@ -40,17 +46,24 @@ def parse_batches(text: str) -> list[int]:
     return sizes
 
 
-def measure(scenario, designs: np.ndarray, batch: int, repeat: int) -> dict:
-    """Time ``simulate`` over ``designs`` in chunks of ``batch``; the fastest of ``repeat``."""
+def simulate(scenario, designs: np.ndarray, engine: str):
+    """What :func:`formation.simulate` does, with the engine chosen (no result packaging)."""
+    params = scenario.candidate_params(scenario.design.as_batch(designs))
+    return run(scenario.model, params, engine=engine)
+
+
+def measure(scenario, designs: np.ndarray, batch: int, repeat: int, engine: str) -> dict:
+    """Time runs over ``designs`` in chunks of ``batch``; the fastest of ``repeat``."""
     best = math.inf
     for _ in range(repeat):
         results = []
         start = time.perf_counter()
         for i in range(0, len(designs), batch):
-            results.append(formation.simulate(scenario, designs[i:i + batch]))
+            results.append(simulate(scenario, designs[i:i + batch], engine))
         best = min(best, time.perf_counter() - start)
     steps = int(sum(int(r.steps.sum()) for r in results))
     return {
+        "engine": engine,
         "batch": batch,
         "sims": len(designs),
         "calls": len(results),
@@ -59,12 +72,13 @@ def measure(scenario, designs: np.ndarray, batch: int, repeat: int) -> dict:
         "steps": steps,
         "steps_per_sim": steps / len(designs),
         "us_per_step": best / steps * 1e6,
-        "feasible": int(sum(int(r.feasible.sum()) for r in results)),
+        "feasible": int(sum(sum(f is None for f in r.failure) for r in results)),
         "settled": int(sum(int(r.settled.sum()) for r in results)),
     }
 
 
 COLUMNS = [
+    ("engine", "engine", "{}"),
     ("batch", "batch", "{:d}"),
     ("sims", "sims", "{:d}"),
     ("calls", "calls", "{:d}"),
@@ -97,31 +111,54 @@ def main(argv=None) -> int:
     parser.add_argument("--designs", type=int, default=8,
                         help="at least this many designs per batch size (default: 8)")
     parser.add_argument("--scenario", default="paper", help="scenario file or bundled name (default: paper)")
+    parser.add_argument("--engines", default="numpy,fast",
+                        help=f"comma-separated engines among {', '.join(ENGINES)} (default: numpy,fast)")
     args = parser.parse_args(argv)
     if args.repeat < 1 or args.designs < 1:
         parser.error("--repeat and --designs must be at least 1")
+    engines = [e.strip() for e in args.engines.split(",") if e.strip()]
+    if not engines or any(e not in ENGINES for e in engines):
+        parser.error(f"--engines: expected names among {', '.join(ENGINES)}, got {args.engines!r}")
 
     scenario = formation.load_scenario(args.scenario)
     space = scenario.design
     count = {b: b * math.ceil(max(b, args.designs) / b) for b in args.batches}
     rng = np.random.default_rng(args.seed)
     designs = rng.uniform(space.lower, space.upper, size=(max(count.values()), len(space)))
-    formation.simulate(scenario, None)  # warm up: imports, plug-in loading, caches
 
     print(f"scenario {scenario.source}: {scenario.agents} agents, "
           f"dt {scenario.model.dt:g} s, horizon {scenario.model.steps} steps, order {scenario.model.order}")
     print(f"designs uniform in the design bounds, seed {args.seed}; fastest of {args.repeat}")
+    if "fast" in engines or "auto" in engines:
+        try:
+            from formation import fast
+            print(f"fast path: numba {fast.numba.__version__ if fast.numba else 'missing'}, "
+                  f"up to {fast.max_threads()} threads")
+        except Exception as exc:  # report and go on: the numpy rows are still wanted
+            print(f"fast path unavailable: {type(exc).__name__}: {exc}")
     rows = []
-    for b in args.batches:
-        rows.append(measure(scenario, designs[:count[b]], b, args.repeat))
+    for engine in engines:
+        try:
+            simulate(scenario, space.initial[None], engine)  # warm up: imports, compilation
+        except ValueError as exc:  # no compiled kernel for a component, or no numba
+            print(f"engine {engine}: skipped ({exc})")
+            continue
+        engine_rows = [measure(scenario, designs[:count[b]], b, args.repeat, engine)
+                       for b in args.batches]
+        rows.extend(engine_rows)
+    if not rows:
+        return 1
     print(table(rows))
-    if len(rows) > 1:
-        first, last = rows[0], rows[-1]
+    for engine in dict.fromkeys(r["engine"] for r in rows):
+        mine = [r for r in rows if r["engine"] == engine]
+        if len(mine) < 2:
+            continue
+        first, last = mine[0], mine[-1]
         per_sim = (first["time"] / first["sims"]) / (last["time"] / last["sims"])
         per_step = first["us_per_step"] / last["us_per_step"]
-        print(f"cost per simulation, batch {first['batch']} / batch {last['batch']}: {per_sim:.1f}x "
-              f"(mean steps per simulation {first['steps_per_sim']:.0f} vs {last['steps_per_sim']:.0f})")
-        print(f"cost per candidate-step, batch {first['batch']} / batch {last['batch']}: {per_step:.1f}x")
+        print(f"{engine}: cost per simulation, batch {first['batch']} / batch {last['batch']}: "
+              f"{per_sim:.1f}x (mean steps per simulation {first['steps_per_sim']:.0f} vs "
+              f"{last['steps_per_sim']:.0f}); per candidate-step: {per_step:.1f}x")
     return 0
 
 

@@ -218,6 +218,7 @@ class _Run:
         """Choose the mode and the limited command for ``ctx``; stores both on it."""
         model = self.model
         mode = model.schedule.select(ctx, self.params.for_component("schedule"), self.schedule_state)
+        ctx.mode = mode          # terms may read the mode just chosen (see StepContext.mode)
         rows = np.arange(ctx.batch)
         total = None
         for term_id, term in model.terms.items():
@@ -228,7 +229,6 @@ class _Run:
             total = contribution if total is None else total + contribution
         if total is None:
             total = np.zeros_like(ctx.positions)
-        ctx.mode = mode
         ctx.acceleration, ctx.saturated = model.limits.limit(total, ctx.velocities)
 
     def propagate(self, positions, velocities, acceleration):

@@ -41,6 +41,7 @@ import numpy as np
 from .engine import ORDERS, CandidateParams, Model, Outcome
 from .plugins import checks as _checks
 from .plugins import dynamics as _dynamics
+from .plugins import formation_terms as _formation_terms
 from .plugins import leaders as _leaders
 from .plugins import limits as _limits
 from .plugins import metrics as _metrics
@@ -70,7 +71,7 @@ __all__ = ["supports", "unsupported", "run", "warmup", "available"]
 # -- codes shared by the adapters and the kernels ------------------------------
 
 TERM_INVERSE_DISTANCE, TERM_UNIT_VECTOR, TERM_VELOCITY_CONSENSUS = 0, 1, 2
-TERM_RING_SPRING, TERM_VELOCITY_MATCH, TERM_OBSTACLE = 3, 4, 5
+TERM_RING_SPRING, TERM_VELOCITY_MATCH, TERM_OBSTACLE, TERM_OFFSET_SPRING = 3, 4, 5, 6
 SCHED_CONSTANT, SCHED_LATCHED, SCHED_HYSTERESIS = 0, 1, 2
 LEADER_CONSTANT, LEADER_WAYPOINTS = 0, 1
 DYN_ZOH, DYN_ZOH_DRAG, DYN_RK4 = 0, 1, 2
@@ -82,11 +83,12 @@ ORDER_PAPER, ORDER_STANDARD = 0, 1
 # fpar slots
 F_DT, F_DT2_HALF, F_DRAG, F_DECAY, F_PHI1, F_PHI2, F_HALF_DT, F_SIXTH_DT = range(8)
 F_MAX_ACC, F_MAX_SPEED, F_LEADER_SPEED, F_HYSTERESIS, F_TOLERANCE, F_HOLD_SLACK = range(8, 14)
-N_F = 14
+F_CAP = 14
+N_F = 15
 # ipar slots
 I_STEPS, I_ORDER, I_DYN, I_HAS_ACC, I_HAS_SPEED, I_LEADER, I_LEADER_STOP = range(7)
-I_SCHED, I_SETTLE, I_TRIGGER_SWITCH = range(7, 10)
-N_I = 10
+I_SCHED, I_SETTLE, I_TRIGGER_SWITCH, I_HAS_CAP, I_POW_LOOP = range(7, 12)
+N_I = 12
 # columns of the integer output
 O_SETTLED, O_REASON, O_STEPS = 0, 1, 2
 
@@ -98,32 +100,41 @@ class _NoKernel(Exception):
 # -- adapters: built-in class -> packed description ---------------------------
 
 def _term_inverse(term):
-    return TERM_INVERSE_DISTANCE, (0.0, 0.0), None
+    return TERM_INVERSE_DISTANCE, (0.0, 0.0), None, None
 
 
 def _term_unit(term):
-    return TERM_UNIT_VECTOR, (0.0, 0.0), None
+    return TERM_UNIT_VECTOR, (0.0, 0.0), None, None
 
 
 def _term_consensus(term):
-    return TERM_VELOCITY_CONSENSUS, (0.0, 0.0), None
+    return TERM_VELOCITY_CONSENSUS, (0.0, 0.0), None, None
 
 
 def _term_ring(term):
-    return TERM_RING_SPRING, (float(term.ring_radius), 0.0), None
+    return TERM_RING_SPRING, (float(term.ring_radius), 0.0), None, None
 
 
 def _term_match(term):
-    return TERM_VELOCITY_MATCH, (0.0, 0.0), None
+    return TERM_VELOCITY_MATCH, (0.0, 0.0), None, None
 
 
 def _term_obstacle(term):
     if term.measure not in ("center", "surface"):
         raise _NoKernel(f"measure={term.measure!r}")
-    return TERM_OBSTACLE, (float(term.power), 1.0 if term.measure == "surface" else 0.0), "reach"
+    return (TERM_OBSTACLE, (float(term.power), 1.0 if term.measure == "surface" else 0.0), "reach",
+            None)
 
 
-#: term class -> (kind, (static floats), name of its per-candidate tunable or None)
+def _term_offset_spring(term):
+    if term.frame not in ("world", "heading"):
+        raise _NoKernel(f"frame={term.frame!r}")
+    return (TERM_OFFSET_SPRING, (1.0 if term.frame == "heading" else 0.0, 0.0), None,
+            np.asarray(term._offsets, dtype=np.float64))
+
+
+#: term class -> (kind, (two static floats), name of its per-candidate tunable or None,
+#: per-agent vectors (A, D) or None)
 TERM_ADAPTERS = {
     _terms.InverseDistanceRepulsion: _term_inverse,
     _terms.UnitVectorRepulsion: _term_unit,
@@ -131,6 +142,7 @@ TERM_ADAPTERS = {
     _terms.LeaderRingSpring: _term_ring,
     _terms.LeaderVelocityMatch: _term_match,
     _terms.ObstaclePowerRepulsion: _term_obstacle,
+    _formation_terms.LeaderOffsetSpring: _term_offset_spring,
 }
 
 
@@ -326,12 +338,24 @@ def _pack(model: Model, params: CandidateParams):
     n_modes = len(model.schedule.modes)
     term_kind = np.zeros(n_terms, dtype=np.int64)
     term_par = np.zeros((n_terms, 2))
+    positions = _initial(model.initial_positions, batch)
+    velocities = _initial(model.initial_velocities, batch)
+    if positions.shape[0] != batch or velocities.shape[0] != batch:
+        raise ValueError(f"initial state holds {positions.shape[0]} candidates, the parameters {batch}")
+    agents, dim = positions.shape[1:]
+    term_vec = np.zeros((n_terms, agents, dim))
     gains = np.zeros((batch, n_terms, n_modes))
     tune = np.zeros((batch, n_terms))
     for k, (term_id, term) in enumerate(model.terms.items()):
-        code, static, tunable = TERM_ADAPTERS[type(term)](term)
+        code, static, tunable, vectors = TERM_ADAPTERS[type(term)](term)
         term_kind[k] = code
         term_par[k] = static
+        if vectors is not None:
+            if vectors.shape != (agents, dim):   # as LeaderOffsetSpring.acceleration
+                raise ValueError(f"offsets: expected {agents} offsets of {dim} components "
+                                 f"(agents.count x agents.dim), got {vectors.shape[0]} of "
+                                 f"{vectors.shape[1]}")
+            term_vec[k] = vectors
         table = params.gains.get(term_id, {})
         if "gain" not in table:
             raise KeyError(f"no gain of term {term_id!r} in the candidate parameters")
@@ -367,13 +391,12 @@ def _pack(model: Model, params: CandidateParams):
     ipar[I_SETTLE], ipar[I_TRIGGER_SWITCH] = code, trigger_switch
     fpar[F_TOLERANCE], fpar[F_HOLD_SLACK] = tolerance, hold_slack
     metric_kind = np.array([METRIC_ADAPTERS[type(m)](m) for m in model.metrics], dtype=np.int64)
-
-    positions = _initial(model.initial_positions, batch)
-    velocities = _initial(model.initial_velocities, batch)
-    if positions.shape[0] != batch or velocities.shape[0] != batch:
-        raise ValueError(f"initial state holds {positions.shape[0]} candidates, the parameters {batch}")
+    ipar[I_POW_LOOP] = power_loop()
+    cap = getattr(model, "settling_cap", None)
+    ipar[I_HAS_CAP] = int(cap is not None)
+    fpar[F_CAP] = 0.0 if cap is None else float(cap)
     return (_f(positions), _f(velocities), _f(gains), _f(tune), _f(switch), _i(term_kind),
-            _f(term_par), _f(points), _f(units), _f(arrive), _f(centers), _f(radii),
+            _f(term_par), _f(term_vec), _f(points), _f(units), _f(arrive), _f(centers), _f(radii),
             _i(check_kind), _f(check_par), _i(metric_kind), _f(fpar), _i(ipar))
 
 
@@ -402,7 +425,36 @@ def _fetch_add(typingctx, array, index, value):
     return sig, codegen
 
 
-@njit(cache=True)
+@intrinsic
+def _call_ufunc_loop(typingctx, address, call):
+    """Call the numpy inner loop at ``address`` with ``call`` = (args[3], dimensions[1], steps[3]).
+
+    A numpy ufunc loop is ``void (char **args, npy_intp const *dimensions,
+    npy_intp const *steps, void *data)``; the address is a runtime value, so
+    the compiled code stays cacheable.
+    """
+    sig = types.void(types.int64, call)
+
+    def codegen(context, builder, signature, args):
+        from llvmlite import ir
+
+        byte_ptr = ir.IntType(8).as_pointer()
+        intp = context.get_value_type(types.intp)
+        fnty = ir.FunctionType(ir.VoidType(), [byte_ptr.as_pointer(), intp.as_pointer(),
+                                               intp.as_pointer(), byte_ptr])
+        function = builder.inttoptr(args[0], fnty.as_pointer())
+        view = context.make_array(signature.args[1])(context, builder, args[1])
+        base = builder.bitcast(view.data, intp.as_pointer())
+        loop_args = builder.bitcast(base, byte_ptr.as_pointer())
+        dimensions = builder.gep(base, [ir.Constant(ir.IntType(32), 3)])
+        steps = builder.gep(base, [ir.Constant(ir.IntType(32), 4)])
+        builder.call(function, [loop_args, dimensions, steps, ir.Constant(byte_ptr, None)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@njit(cache=True, inline="always")
 def _nan_min(a, b):
     """``np.minimum``: nan if either is nan."""
     if a != a or b != b:
@@ -410,7 +462,7 @@ def _nan_min(a, b):
     return a if a <= b else b
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _nan_max(a, b):
     """``np.maximum``: nan if either is nan."""
     if a != a or b != b:
@@ -419,40 +471,72 @@ def _nan_max(a, b):
 
 
 @njit(cache=True)
-def _pairwise_sum(a, start, n):
-    """numpy's pairwise summation of ``a[start:start + n]`` (``np.add.reduce`` of a contiguous run)."""
+def _block_sum(a, start, n):
+    """numpy's pairwise_sum for a block of ``n <= 128`` values (8 accumulators)."""
     if n < 8:
         res = 0.0
         for i in range(start, start + n):
             res += a[i]
         return res
-    if n <= 128:
-        r0, r1, r2, r3 = a[start], a[start + 1], a[start + 2], a[start + 3]
-        r4, r5, r6, r7 = a[start + 4], a[start + 5], a[start + 6], a[start + 7]
-        i = 8
-        end = n - n % 8
-        while i < end:
-            p = start + i
-            r0 += a[p]
-            r1 += a[p + 1]
-            r2 += a[p + 2]
-            r3 += a[p + 3]
-            r4 += a[p + 4]
-            r5 += a[p + 5]
-            r6 += a[p + 6]
-            r7 += a[p + 7]
-            i += 8
-        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
-        while i < n:
-            res += a[start + i]
-            i += 1
-        return res
-    half = n // 2
-    half -= half % 8
-    return _pairwise_sum(a, start, half) + _pairwise_sum(a, start + half, n - half)
+    r0, r1, r2, r3 = a[start], a[start + 1], a[start + 2], a[start + 3]
+    r4, r5, r6, r7 = a[start + 4], a[start + 5], a[start + 6], a[start + 7]
+    i = 8
+    end = n - n % 8
+    while i < end:
+        p = start + i
+        r0 += a[p]
+        r1 += a[p + 1]
+        r2 += a[p + 2]
+        r3 += a[p + 3]
+        r4 += a[p + 4]
+        r5 += a[p + 5]
+        r6 += a[p + 6]
+        r7 += a[p + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[start + i]
+        i += 1
+    return res
 
 
 @njit(cache=True)
+def _pairwise_sum(a, start, n):
+    """numpy's pairwise summation of ``a[start:start + n]`` (``np.add.reduce`` of a contiguous run).
+
+    Above 128 values numpy splits the run in two halves (the first a multiple
+    of 8 long) and adds the halves' sums; done here with an explicit stack,
+    since numba's disk cache does not handle recursive functions.
+    """
+    if n <= 128:
+        return _block_sum(a, start, n)
+    right_start = np.empty(64, dtype=np.int64)
+    right_n = np.empty(64, dtype=np.int64)
+    left = np.empty(64)
+    stage = np.zeros(64, dtype=np.int64)       # 0: computing the left half, 1: the right half
+    top = 0
+    cur_start, cur_n = start, n
+    while True:
+        while cur_n > 128:                     # descend into left halves
+            half = cur_n // 2
+            half -= half % 8
+            right_start[top] = cur_start + half
+            right_n[top] = cur_n - half
+            stage[top] = 0
+            top += 1
+            cur_n = half
+        value = _block_sum(a, cur_start, cur_n)
+        while top > 0 and stage[top - 1] == 1:  # both halves known: combine and go up
+            top -= 1
+            value = left[top] + value
+        if top == 0:
+            return value
+        left[top - 1] = value                  # a left half is done: do its right half
+        stage[top - 1] = 1
+        cur_start, cur_n = right_start[top - 1], right_n[top - 1]
+
+
+@njit(cache=True, inline="always")
 def _leader_state(t, ipar, fpar, points, units, arrive, rl, vl):
     dim = rl.shape[0]
     if ipar[I_LEADER] == LEADER_CONSTANT:
@@ -478,7 +562,7 @@ def _leader_state(t, ipar, fpar, points, units, arrive, rl, vl):
             rl[d] = points[leg, d] + vl[d] * elapsed
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _context(t, r, rl, vl, ipar, fpar, points, units, arrive, centers, radii, od, odir, passed):
     """The leader and obstacle part of a StepContext; returns its scalars.
 
@@ -543,9 +627,9 @@ def _context(t, r, rl, vl, ipar, fpar, points, units, arrive, centers, radii, od
     return leader_distance, all_passed, closest, clearance
 
 
-@njit(cache=True)
-def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, gains, tune, ipar, fpar,
-             acc, sat, push):
+@njit(cache=True, inline="always")
+def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, term_vec, gains, tune,
+             ipar, fpar, acc, sat, push, pow_work, pow_call):
     """Sum the terms with the gains of ``mode`` and limit: fills ``acc`` (A, D) and ``sat`` (A,)."""
     n_agents, dim = r.shape
     n_obs = od.shape[0]
@@ -591,13 +675,43 @@ def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, gains,
             elif kind == TERM_VELOCITY_MATCH:
                 for d in range(dim):
                     push[d] = -g * (v[i, d] - vl[d])
+            elif kind == TERM_OFFSET_SPRING:
+                for d in range(dim):
+                    push[d] = term_vec[k, i, d]         # the slot, world frame
+                if term_par[k, 0] != 0.0:               # heading frame: turn the slot
+                    s = 0.0
+                    s += vl[0] * vl[0]
+                    s += vl[1] * vl[1]
+                    speed = math.sqrt(s)
+                    if speed > 0.0:
+                        cos = vl[0] / speed
+                        sin = vl[1] / speed
+                    else:
+                        cos = 1.0
+                        sin = 0.0
+                    o0, o1 = term_vec[k, i, 0], term_vec[k, i, 1]
+                    push[0] = cos * o0 - sin * o1
+                    push[1] = sin * o0 + cos * o1
+                for d in range(dim):
+                    push[d] = -g * ((r[i, d] - rl[d]) - push[d])
             else:  # TERM_OBSTACLE
                 reach = tune[b, k]
                 power = term_par[k, 0]
                 surface = term_par[k, 1] != 0.0
+                loop = ipar[I_POW_LOOP]
+                if loop != 0:                  # numpy's own power loop: bit-identical strengths
+                    for o in range(n_obs):
+                        dist = od[o, i] - radii[o] if surface else od[o, i]
+                        pow_work[o] = reach / dist
+                    pow_work[n_obs] = power
+                    pow_call[3] = n_obs
+                    _call_ufunc_loop(loop, pow_call)
                 for o in range(n_obs):
-                    dist = od[o, i] - radii[o] if surface else od[o, i]
-                    strength = (reach / dist) ** power
+                    if loop != 0:
+                        strength = pow_work[n_obs + 1 + o]
+                    else:
+                        dist = od[o, i] - radii[o] if surface else od[o, i]
+                        strength = (reach / dist) ** power
                     for d in range(dim):
                         push[d] += odir[o, i, d] * strength
                 for d in range(dim):
@@ -621,7 +735,7 @@ def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, gains,
                     acc[i, d] = acc[i, d] / norm * limit
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _propagate(r, v, a, ipar, fpar, rn, vn):
     """Dynamics step then speed limit; ``rn``/``vn`` may alias ``r``/``v``."""
     n_agents, dim = r.shape
@@ -661,7 +775,7 @@ def _propagate(r, v, a, ipar, fpar, rn, vn):
                     vn[i, d] = vn[i, d] / speed * limit
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _velocity_error(v, vl, pair_buf, lag_buf):
     """formation_velocity_error with numpy's summation order."""
     n_agents, dim = v.shape
@@ -683,10 +797,15 @@ def _velocity_error(v, vl, pair_buf, lag_buf):
 
 
 @njit(cache=True)
-def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par, points, units,
-                  arrive, centers, radii, check_kind, check_par, metric_kind, fpar, ipar,
-                  out_values, out_ints):
-    """Candidate ``b`` from its first step to its stop; writes row ``b`` of the outputs."""
+def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par, term_vec,
+                  points, units, arrive, centers, radii, check_kind, check_par, metric_kind, fpar,
+                  ipar, out_values, out_ints):
+    """Candidate ``b`` from its first step to its stop; writes row ``b`` of the outputs.
+
+    ``out_values[b]``: the settling value, every other metric in order, then
+    the settling metric's partial value. ``out_ints[b]``: settled, index of
+    the failed check (-1: none), observed steps.
+    """
     n_agents, dim = positions.shape[1], positions.shape[2]
     n_obs = centers.shape[0]
     n_metrics = metric_kind.shape[0]
@@ -697,7 +816,10 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
     sched = ipar[I_SCHED]
     settle = ipar[I_SETTLE]
     tolerance = fpar[F_TOLERANCE]
+    has_cap = ipar[I_HAS_CAP] == 1
+    cap = fpar[F_CAP]
 
+    # state k ("cur") and, in paper order, state k+1 ("nxt")
     r_cur = positions[b].copy()
     v_cur = velocities[b].copy()
     r_nxt = np.empty_like(r_cur)
@@ -714,6 +836,15 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
     odir = np.empty((n_obs, n_agents, dim))
     passed = np.zeros(n_obs, dtype=np.bool_)
     push = np.empty(dim)
+    # the call of numpy's power loop: bases [0, O), exponent [O], results [O + 1, 2 O + 1)
+    pow_work = np.zeros(2 * n_obs + 1)
+    pow_call = np.zeros(7, dtype=np.int64)     # args[3], dimensions[1], steps[3]
+    pow_call[0] = pow_work.ctypes.data
+    pow_call[1] = pow_work.ctypes.data + 8 * n_obs
+    pow_call[2] = pow_call[1] + 8
+    pow_call[4] = 8
+    pow_call[5] = 0                            # a scalar exponent, as ``array ** power``
+    pow_call[6] = 8
     pair_buf = np.empty(max(n_agents * (n_agents - 1) // 2 * dim, 1))
     lag_buf = np.empty(n_agents * dim)
     values = np.empty(n_metrics)
@@ -722,32 +853,31 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
         values[m] = np.inf if kind == METRIC_MIN_AGENT or kind == METRIC_MIN_OBSTACLE else 0.0
     sw = switch[b]
     avoiding = False                     # schedule state (latched / avoiding)
-    # settling state
     s_value = 0.0 if settle == SETTLE_PAPER else np.nan
     s_done = False
-    s_switch = np.nan
+    s_switch = np.nan                    # hold-band state
     s_passage = np.nan
     s_entered = np.nan
+    s_elapsed = 0.0
 
     t_cur = 0 * dt
     lod, lp_cur, close_cur, clear_cur = _context(t_cur, r_cur, rl_cur, vl_cur, ipar, fpar, points,
                                                  units, arrive, centers, radii, od, odir, passed)
-    mode_cur = 0
     t_nxt, lp_nxt, close_nxt, clear_nxt = t_cur, lp_cur, close_cur, clear_cur
     reason = -1
     finished_at = -1
     for step in range(steps):
         if paper:
-            # propagate with u_k, choose the mode and u_{k+1} at k+1, observe k
+            # propagate with u_k; choose the mode and u_{k+1} at k+1; observe k
             _propagate(r_cur, v_cur, a_cur, ipar, fpar, r_nxt, v_nxt)
             t_nxt = (step + 1) * dt
             lod, lp_nxt, close_nxt, clear_nxt = _context(t_nxt, r_nxt, rl_nxt, vl_nxt, ipar, fpar,
-                                                         points, units, arrive, centers, radii, od,
-                                                         odir, passed)
+                                                         points, units, arrive, centers, radii,
+                                                         od, odir, passed)
             lp_sched = lp_nxt
         else:
             lp_sched = lp_cur
-        # schedule on the context being controlled (k+1 in paper order, k in standard)
+        # the schedule sees the context being controlled (k+1 in paper order, k in standard)
         if sched == SCHED_LATCHED:
             avoiding = avoiding or lod < sw
         elif sched == SCHED_HYSTERESIS:
@@ -757,20 +887,19 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
         mode = 1 if avoiding else 0
         if paper:
             _control(b, mode, r_nxt, v_nxt, rl_nxt, vl_nxt, od, odir, radii, term_kind, term_par,
-                     gains, tune, ipar, fpar, a_nxt, sat_nxt, push)
+                     term_vec, gains, tune, ipar, fpar, a_nxt, sat_nxt, push, pow_work, pow_call)
         else:
             _control(b, mode, r_cur, v_cur, rl_cur, vl_cur, od, odir, radii, term_kind, term_par,
-                     gains, tune, ipar, fpar, a_cur, sat_cur, push)
-        mode_cur = mode
+                     term_vec, gains, tune, ipar, fpar, a_cur, sat_cur, push, pow_work, pow_call)
 
-        # -- observe the state at step k (checks, then metrics) --
+        # -- observe the state at step k: checks in order, then every metric --
         for c in range(n_checks):
             kind = check_kind[c]
             if kind == CHECK_SEPARATION:
                 hit = close_cur < check_par[c]
             elif kind == CHECK_CLEARANCE:
                 hit = n_obs > 0 and clear_cur < check_par[c]
-            else:
+            else:  # CHECK_FINITE
                 hit = False
                 for i in range(n_agents):
                     for d in range(dim):
@@ -779,14 +908,14 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
             if hit:
                 reason = c
                 break
-        error = _velocity_error(v_cur, vl_cur, pair_buf, lag_buf)
-        settled = error < tolerance
+        settled = _velocity_error(v_cur, vl_cur, pair_buf, lag_buf) < tolerance
         if settle == SETTLE_PAPER:
             s_done = s_done or (lp_cur and settled)
-            if not s_done and mode_cur > 0 and not settled:
+            if not s_done and mode > 0 and not settled:
                 s_value += dt
-        else:
-            if s_switch != s_switch and mode_cur > 0:
+            partial = s_value
+        else:  # SETTLE_HOLD
+            if s_switch != s_switch and mode > 0:
                 s_switch = t_cur
             if s_passage != s_passage and lp_cur:
                 s_passage = t_cur
@@ -803,6 +932,9 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
             if held:
                 s_value = s_entered - start
             s_done = s_done or held
+            if not s_done and start == start:
+                s_elapsed = t_cur - start
+            partial = s_value if s_done else s_elapsed
         for m in range(n_metrics):
             kind = metric_kind[m]
             if kind == METRIC_MIN_AGENT:
@@ -831,7 +963,7 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
                         lag_buf[q] = a_cur[i, d] * a_cur[i, d]
                         q += 1
                 values[m] += (0.0 + _pairwise_sum(lag_buf, 0, q)) * dt
-        if reason >= 0 or s_done:
+        if reason >= 0 or s_done or (has_cap and partial >= cap):
             finished_at = step + 1
             break
 
@@ -848,11 +980,11 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
             _propagate(r_cur, v_cur, a_cur, ipar, fpar, r_cur, v_cur)
             t_cur = (step + 1) * dt
             lod, lp_cur, close_cur, clear_cur = _context(t_cur, r_cur, rl_cur, vl_cur, ipar, fpar,
-                                                         points, units, arrive, centers, radii, od,
-                                                         odir, passed)
+                                                         points, units, arrive, centers, radii,
+                                                         od, odir, passed)
 
     failed = reason >= 0
-    settled_run = finished_at >= 0 and s_done and not failed
+    settled_run = s_done and not failed
     if finished_at < 0:
         finished_at = steps
     out_ints[b, O_SETTLED] = 1 if settled_run else 0
@@ -861,22 +993,27 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
     out_values[b, 0] = s_value if settled_run else np.nan
     for m in range(n_metrics):
         out_values[b, 1 + m] = values[m]
+    if settle == SETTLE_PAPER:
+        out_values[b, 1 + n_metrics] = s_value
+    else:
+        out_values[b, 1 + n_metrics] = s_value if s_done else s_elapsed
 
 
 @njit(cache=True, nogil=True)
-def _run_serial(positions, velocities, gains, tune, switch, term_kind, term_par, points, units,
-                arrive, centers, radii, check_kind, check_par, metric_kind, fpar, ipar,
+def _run_serial(positions, velocities, gains, tune, switch, term_kind, term_par, term_vec, points,
+                units, arrive, centers, radii, check_kind, check_par, metric_kind, fpar, ipar,
                 out_values, out_ints):
     for b in range(positions.shape[0]):
-        _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par, points,
-                      units, arrive, centers, radii, check_kind, check_par, metric_kind, fpar, ipar,
-                      out_values, out_ints)
+        _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par, term_vec,
+                      points, units, arrive, centers, radii, check_kind, check_par, metric_kind,
+                      fpar, ipar, out_values, out_ints)
 
 
 @njit(cache=True, parallel=True)
-def _run_parallel(workers, counter, positions, velocities, gains, tune, switch, term_kind, term_par,
-                  points, units, arrive, centers, radii, check_kind, check_par, metric_kind, fpar,
-                  ipar, out_values, out_ints):
+def _run_parallel(workers, counter, positions, velocities, gains, tune, switch, term_kind,
+                  term_par, term_vec, points, units, arrive, centers, radii, check_kind, check_par,
+                  metric_kind, fpar, ipar, out_values, out_ints):
+    """``workers`` threads take candidates one at a time from ``counter`` (dynamic balance)."""
     batch = positions.shape[0]
     for w in prange(workers):
         while True:
@@ -884,8 +1021,89 @@ def _run_parallel(workers, counter, positions, velocities, gains, tune, switch, 
             if b >= batch:
                 break
             _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par,
-                          points, units, arrive, centers, radii, check_kind, check_par,
+                          term_vec, points, units, arrive, centers, radii, check_kind, check_par,
                           metric_kind, fpar, ipar, out_values, out_ints)
+
+
+# -- numpy's power loop ---------------------------------------------------------
+#
+# ``array ** p`` in numpy runs its own inner loop of ``np.power`` (on AVX-512
+# machines a SIMD pow that differs from the C library's in the last bit for a
+# few percent of arguments). Over a long run one such bit grows into a visibly
+# different trajectory, so the obstacle term calls numpy's very loop. Its
+# address is read from the ufunc object (``PyUFuncObject.functions``), and it
+# is used only after it has reproduced ``np.power`` bit for bit on a test set;
+# otherwise the kernels fall back to the C library's ``pow``.
+
+_POW_LOOP: int | None = None
+
+
+def _read_power_loop() -> int:
+    import ctypes
+
+    ufunc = np.power
+    pointer = ctypes.sizeof(ctypes.c_void_p)
+    address = id(ufunc)
+    head = 2 * pointer                                       # PyObject_HEAD
+    nin, nout, nargs = (ctypes.c_int * 3).from_address(address + head)
+    if (nin, nout, nargs) != (2, 1, 3):
+        return 0
+    offset = head + 4 * ctypes.sizeof(ctypes.c_int)          # nin, nout, nargs, identity
+    functions = ctypes.c_void_p.from_address(address + offset).value
+    ntypes = ctypes.c_int.from_address(address + offset + 2 * pointer).value
+    if not functions or ntypes != ufunc.ntypes:
+        return 0
+    signature = ctypes.CFUNCTYPE(None, ctypes.POINTER(ctypes.c_void_p),
+                                 ctypes.POINTER(ctypes.c_ssize_t),
+                                 ctypes.POINTER(ctypes.c_ssize_t), ctypes.c_void_p)
+    for index, types_ in enumerate(ufunc.types):
+        if types_ == "dd->d":
+            loop = ctypes.c_void_p.from_address(functions + index * pointer).value
+            if loop and _loop_reproduces_power(signature(loop)):
+                return int(loop)
+    return 0
+
+
+def _loop_reproduces_power(loop) -> bool:
+    """Whether ``loop`` gives ``array ** p`` bit for bit, all at once and a few values at a time."""
+    import ctypes
+
+    rng = np.random.default_rng(12345)
+    bases = np.concatenate([rng.uniform(0.0, 3.0, 3000), rng.uniform(0.0, 1e3, 3000),
+                            np.exp(rng.uniform(-30.0, 30.0, 3000)),
+                            [0.0, -0.0, 1.0, -1.5, np.inf, -np.inf, np.nan, 5e-324, 1e308]])
+
+    def call(exponent, out, start, n):
+        pointers = (ctypes.c_void_p * 3)(bases.ctypes.data + 8 * start, exponent.ctypes.data,
+                                         out.ctypes.data + 8 * start)
+        loop(pointers, (ctypes.c_ssize_t * 1)(n), (ctypes.c_ssize_t * 3)(8, 0, 8), None)
+
+    for p in (4.0, 2.0, 3.0, 0.5, -1.0, 1.0, 0.0, 2.5, 7.25):
+        with np.errstate(all="ignore"):
+            expected = bases ** p
+        exponent = np.array([p])
+        out = np.full_like(bases, 17.0)
+        call(exponent, out, 0, len(bases))
+        if not np.array_equal(out, expected, equal_nan=True):
+            return False
+        for n in (1, 2, 3):                        # as the kernel calls it: one value per obstacle
+            out = np.full_like(bases, 17.0)
+            for start in range(0, 150, n):
+                call(exponent, out, start, n)
+            if not np.array_equal(out[:150], expected[:150], equal_nan=True):
+                return False
+    return True
+
+
+def power_loop() -> int:
+    """Address of numpy's validated float64 power loop, or 0 (the C library's pow is used)."""
+    global _POW_LOOP
+    if _POW_LOOP is None:
+        try:
+            _POW_LOOP = _read_power_loop()
+        except Exception:  # any surprise in numpy's layout: use the C library's pow
+            _POW_LOOP = 0
+    return _POW_LOOP
 
 
 # -- driver --------------------------------------------------------------------
@@ -928,7 +1146,8 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
         raise ValueError(f"threads must be between 1 and {limit} (NUMBA_NUM_THREADS), got {threads}")
     packed = _pack(model, params)
     batch = packed[0].shape[0]
-    out_values = np.empty((batch, 1 + len(model.metrics)))
+    n_metrics = len(model.metrics)
+    out_values = np.empty((batch, 2 + n_metrics))
     out_ints = np.zeros((batch, 3), dtype=np.int64)
     workers = min(threads, batch)
     if workers <= 1:
@@ -943,10 +1162,10 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
                 numba.set_num_threads(previous)
     names = [m.result_name for m in model.all_metrics]
     metrics = {name: out_values[:, k].copy() for k, name in enumerate(names)}
-    reasons = out_ints[:, O_REASON]
-    failure = [None if k < 0 else model.checks[k].reason for k in reasons.tolist()]
-    return Outcome(metrics, out_ints[:, O_SETTLED].astype(bool), failure,
-                   out_ints[:, O_STEPS].copy(), None)
+    failure = [None if k < 0 else model.checks[k].reason for k in out_ints[:, O_REASON].tolist()]
+    return Outcome(metrics=metrics, settled=out_ints[:, O_SETTLED].astype(bool), failure=failure,
+                   steps=out_ints[:, O_STEPS].copy(), partial=out_values[:, 1 + n_metrics].copy(),
+                   traces=None)
 
 
 def warmup() -> float:
@@ -957,11 +1176,12 @@ def warmup() -> float:
         return 0.0
     start = time.perf_counter()
     empty_f1, empty_i1 = np.zeros(0), np.zeros(0, dtype=np.int64)
+    # two candidates, one agent, no terms, obstacles, checks or metrics, zero steps
     args = (np.zeros((2, 1, 2)), np.zeros((2, 1, 2)), np.zeros((2, 0, 1)), np.zeros((2, 0)),
-            np.zeros(2), empty_i1, np.zeros((0, 2)), np.zeros((2, 2)), np.zeros((1, 2)),
-            np.zeros(2), np.zeros((0, 2)), empty_f1, empty_i1, empty_f1, empty_i1,
-            np.zeros(N_F), np.zeros(N_I, dtype=np.int64))
-    out_values, out_ints = np.empty((2, 1)), np.zeros((2, 3), dtype=np.int64)
+            np.zeros(2), empty_i1, np.zeros((0, 2)), np.zeros((0, 1, 2)), np.zeros((2, 2)),
+            np.zeros((1, 2)), np.zeros(2), np.zeros((0, 2)), empty_f1, empty_i1, empty_f1,
+            empty_i1, np.zeros(N_F), np.zeros(N_I, dtype=np.int64))
+    out_values, out_ints = np.empty((2, 2)), np.zeros((2, 3), dtype=np.int64)
     _run_serial(*args, out_values, out_ints)
     with _PARALLEL_LOCK:
         _run_parallel(1, np.zeros(1, dtype=np.int64), *args, out_values, out_ints)

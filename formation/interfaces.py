@@ -61,6 +61,13 @@ class Component:
     def validate(self) -> None:
         """Check relations between parameters; raise ``ValueError`` naming them."""
 
+    def check_dimensions(self, agents: int, dim: int) -> None:
+        """Check per-agent or per-axis parameters against the scenario's size.
+
+        Raise ``ValueError("param_name: expected ...")``; the default checks
+        nothing.
+        """
+
     def get_params(self) -> dict[str, Any]:
         return {p.name: getattr(self, p.name) for p in self.params if p.role != "gain"}
 

@@ -293,12 +293,16 @@ def build(tree: LocatedDict, source: str) -> Scenario:
     time_node = w.mapping(tree, "time", "time")
     w.keys(time_node, "time", [p.name for p in TIME])
     dt, horizon, order = (w.field(time_node, p, "time") for p in TIME)
+    if math.isinf(horizon):
+        raise w.error(time_node, "horizon", "time.horizon", "expected a finite number of seconds, "
+                      "got inf")
     if horizon < dt:
         raise w.error(time_node, "horizon", "time.horizon", f"expected at least one step "
                       f"(>= time.dt = {dt:g}), got {horizon:g}")
     agents = w.mapping(tree, "agents", "agents")
     w.keys(agents, "agents", ["count", "dim", "initial"])
     count, dim = (w.field(agents, p, "agents") for p in AGENTS)
+    w.agents = (count, dim)
 
     dynamics, _ = w.component(tree, "dynamics", "dynamics", "dynamics")
     leader, leader_node = w.component(tree, "leader", "leader", "leaders")

@@ -96,10 +96,11 @@ Parameters for the check
 A plug-in with required parameters needs sample values: pass ``params=``
 (a dict, or a list of dicts to check several configurations), or give the
 class a ``conformance_params`` attribute (or classmethod) holding the same;
-``params=`` wins. Without either, the defaults are used. A configuration
-whose vector parameters have D components is checked in D dimensions only
-(give one configuration per dimension); per-agent parameters must be sized
-for A = 4 agents.
+``params=`` wins. Without either, the defaults are used. Unless ``dims=`` or
+``conformance_dims`` says otherwise, a configuration whose vector parameters
+have D = 2 or 3 components is checked in D dimensions only (give one
+configuration per dimension); per-agent parameters must be sized for A = 4
+agents.
 """
 
 from __future__ import annotations
@@ -190,9 +191,10 @@ def check_plugin(cls: type, group: str | None = None, params: Mapping | Sequence
     seed : int
         Seed of the random contexts (the checks are deterministic for a seed).
     dims : sequence of int, optional
-        Spatial dimensions to check; defaults to ``cls.conformance_dims``,
-        else (2, 3). A configuration with vector parameters (``kind="vector"``
-        or ``"vectors"``) is checked only in its vectors' dimension.
+        Spatial dimensions to check; defaults to ``cls.conformance_dims``.
+        Without either, a configuration whose vector parameters
+        (``kind="vector"`` or ``"vectors"``) have 2 or 3 components is checked
+        in that dimension, any other in both 2 and 3.
 
     Returns
     -------
@@ -209,7 +211,8 @@ def check_plugin(cls: type, group: str | None = None, params: Mapping | Sequence
     report = ConformanceReport(cls, group)
     _check_class(cls, group, report)
     configurations = _configurations(cls, params)
-    dims = tuple(dims if dims is not None else getattr(cls, "conformance_dims", DIMS))
+    if dims is None:
+        dims = getattr(cls, "conformance_dims", None)
     for number, kwargs in enumerate(configurations):
         report.configurations.append(dict(kwargs))
         rng = np.random.default_rng([seed, number])
@@ -217,12 +220,12 @@ def check_plugin(cls: type, group: str | None = None, params: Mapping | Sequence
         checker.construct()
         checker.round_trip()
         checker.bad_params()
-        checker.run(_dims_of(cls, kwargs, dims))
+        checker.run(tuple(dims) if dims is not None else _dims_of(cls, kwargs))
     return report
 
 
-def _dims_of(cls: type, kwargs: Mapping, dims: Sequence[int]) -> tuple[int, ...]:
-    """The dimensions a configuration is checked in: its vectors' length, if it has vectors."""
+def _dims_of(cls: type, kwargs: Mapping) -> tuple[int, ...]:
+    """The dimensions a configuration is checked in: its vectors' length, if that is 2 or 3."""
     lengths = set()
     for p in cls.params:
         value = kwargs.get(p.name)
@@ -230,12 +233,7 @@ def _dims_of(cls: type, kwargs: Mapping, dims: Sequence[int]) -> tuple[int, ...]
             lengths.add(len(value))
         elif p.kind == "vectors" and isinstance(value, (list, tuple)):
             lengths.update(len(v) for v in value if isinstance(v, (list, tuple)))
-    chosen = tuple(d for d in dims if not lengths or d in lengths)
-    if not chosen:
-        raise AssertionError(f"{cls.__name__} configuration {dict(kwargs)!r} has vectors of "
-                             f"{sorted(lengths)} components, none of the checked dimensions "
-                             f"{tuple(dims)}")
-    return chosen
+    return tuple(d for d in DIMS if d in lengths) or DIMS
 
 
 def registered_plugins(group: str | None = None, registry=None,
@@ -284,8 +282,9 @@ def check_registered(group: str | None = None, name: str | None = None, *, regis
             where = f"group {group!r}" if group else "any group"
             raise AssertionError(f"no plug-in named {name!r} is registered in {where}")
     reports, failures = {}, []
+    entries = {(e.group, e.name): e for g in {g for g, _ in targets} for e in registry.entries(g)}
     for g, n in targets:
-        entry = registry._groups[g][n]
+        entry = entries[(g, n)]
         try:
             cls = registry.get(g, n)
             reports[(g, n)] = check_plugin(cls, g, seed=seed)
@@ -343,9 +342,8 @@ def make_run(rng: np.random.Generator | int | None = None, *, batch: int = BATCH
     leader's distance to it falls, then grows; it is passed part-way), mode 1
     takes over at a per-candidate time before the passage (never without
     obstacles: the leader has then passed from the start), and the agents'
-    velocity error decays
-    at a per-candidate rate, so settling metrics settle at different steps
-    for different candidates (within the run for the built-ins).
+    velocity error decays at a per-candidate rate, so settling metrics
+    settle at different steps for different candidates.
     """
     rng = np.random.default_rng(rng)
     span = steps * dt

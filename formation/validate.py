@@ -20,6 +20,8 @@ class Where:
 
     def __init__(self, source: str):
         self.source = source
+        self.agents: tuple[int, int] | None = None
+        """(count, dim) once known: components check their per-agent parameters against it."""
 
     def error(self, node: Any, key: Any, path: str, message: str) -> ScenarioError:
         line = node.where(key) if isinstance(node, (LocatedDict, LocatedList)) else None
@@ -72,6 +74,11 @@ class Where:
 
     def component(self, parent: Any, key: Any, path: str, group: str, exclude=("kind",)):
         """Build the plug-in described by ``parent[key]`` (``{kind: ..., params...}`` or ``kind``)."""
+        if isinstance(parent, dict) and key not in parent:
+            from .registry import registry as installed
+
+            raise self.error(parent, key, path, f"required section is missing (a {group} plug-in: "
+                             f"{{kind: NAME, ...}}; installed: {', '.join(installed().names(group))})")
         node = parent[key]
         if isinstance(node, str):
             node = _as_located({"kind": node}, parent, key)
@@ -101,7 +108,10 @@ class Where:
                                  f"{', '.join(declared) or 'none'}")
             values[name] = self.field(node, declared[name], path)
         try:
-            return cls(**values), node
+            instance = cls(**values)
+            if self.agents is not None:
+                instance.check_dimensions(*self.agents)
+            return instance, node
         except (PluginError, ValueError) as exc:
             message = str(exc)
             field, _, rest = message.partition(": ")

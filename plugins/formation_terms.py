@@ -6,6 +6,8 @@ Each returns its signed contribution to every agent's acceleration, shape
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import numpy as np
 
 from formation.interfaces import ControllerTerm, column
@@ -45,6 +47,13 @@ class LeaderOffsetSpring(ControllerTerm):
         Param("frame", "-", "offsets along the world axes or turning with the leader's heading",
               "world", kind="str", choices=("world", "heading")),
     )
+    #: sample parameters for formation.testing (four agents; 2-D and 3-D)
+    conformance_params: ClassVar = [
+        {"offsets": [[0.0, 0.0], [-4.0, 4.0], [-4.0, -4.0], [-8.0, 0.0]]},
+        {"offsets": [[0.0, 0.0], [-4.0, 4.0], [-4.0, -4.0], [-8.0, 0.0]], "frame": "heading"},
+        {"offsets": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.5], [-1.0, 0.0, -0.5], [0.0, -1.0, 0.0]],
+         "frame": "heading"},
+    ]
 
     def validate(self):
         if len({len(o) for o in self.offsets}) != 1:
@@ -52,6 +61,11 @@ class LeaderOffsetSpring(ControllerTerm):
         if len(self.offsets[0]) not in (2, 3):
             raise ValueError("offsets: expected 2 or 3 components per offset")
         self._offsets = np.asarray(self.offsets, dtype=np.float64)
+
+    def check_dimensions(self, agents, dim):
+        if self._offsets.shape != (agents, dim):
+            raise ValueError(f"offsets: expected {agents} offsets (agents.count) of {dim} components "
+                             f"(agents.dim), got {len(self.offsets)} of {len(self.offsets[0])}")
 
     def slots(self, leader_velocity: np.ndarray) -> np.ndarray:
         """Offsets in world axes for a leader velocity ``(B, D)``, shape (B, A, D) (m)."""

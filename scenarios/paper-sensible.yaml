@@ -4,8 +4,9 @@
 # - the 10 m/s speed limit the paper's text states is enforced (limits.max_speed);
 # - the standard step order: the command u_k is computed from the state at
 #   step k and used at once, and checks and metrics judge that same state
-#   (the faithful order coasts the first step with u_0 = 0 and judges each
-#   state one step late);
+#   with the mode that produced u_k (the faithful order coasts the first step
+#   with u_0 = 0, and judges the state at step k with the mode already chosen
+#   for step k+1);
 # - hold-band settling: the formation error must stay in the band for a hold
 #   time, so a momentary dip below the tolerance does not count as settled.
 #

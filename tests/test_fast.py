@@ -1,0 +1,293 @@
+"""The compiled fast path (formation.fast) against the numpy engine.
+
+Every bundled scenario, a batch of random designs within the design bounds:
+the fast path must give the numpy path's outcome (steps, failures, settled,
+every metric to 1e-9, and in fact bit for bit when numpy's power loop could
+be reused); results must not depend on the number of threads; a model with
+a component that has no kernel must fall back to numpy.
+
+The first call of the fast path in a process loads its kernels from numba's
+disk cache (about a second), or compiles them if the cache is stale (10-30 s).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+import formation
+from formation import engine, fast
+from formation.plugins.checks import AgentSeparation, FiniteState
+from formation.plugins.schedules import ConstantSchedule, HysteresisDistanceSwitch
+from formation.plugins.terms import LeaderVelocityMatch
+
+needs_numba = pytest.mark.skipif(not fast.available(), reason="numba is not installed")
+
+HORIZON = 300.0          # s: keeps the numpy side of the comparison short
+BATCH = 32
+TOLERANCE = 1e-9
+
+
+def random_designs(scenario, n, seed=0):
+    rng = np.random.default_rng(seed)
+    lower, upper = scenario.design.lower, scenario.design.upper
+    return lower + (upper - lower) * rng.random((n, len(lower)))
+
+
+def both(model, params):
+    """(numpy outcome, fast outcome) of one model and one batch."""
+    return (engine.run(model, params, engine="numpy"), engine.run(model, params, engine="fast"))
+
+
+def assert_agree(a, b, tolerance=TOLERANCE):
+    assert np.array_equal(a.steps, b.steps)
+    assert a.failure == b.failure
+    assert np.array_equal(a.settled, b.settled)
+    assert a.metrics.keys() == b.metrics.keys()
+    for name in a.metrics:
+        x, y = a.metrics[name], b.metrics[name]
+        assert x.dtype == y.dtype == np.float64, name
+        assert np.array_equal(np.isnan(x), np.isnan(y)), name
+        assert np.allclose(x, y, rtol=0.0, atol=tolerance, equal_nan=True), name
+    assert np.allclose(a.partial, b.partial, rtol=0.0, atol=tolerance, equal_nan=True)
+    assert b.traces is None
+
+
+def assert_identical(a, b):
+    assert_agree(a, b, tolerance=0.0)
+    for name in a.metrics:
+        assert np.array_equal(a.metrics[name], b.metrics[name], equal_nan=True), name
+    assert np.array_equal(a.partial, b.partial, equal_nan=True)
+
+
+# -- agreement with the numpy engine ----------------------------------------------
+
+@pytest.fixture(scope="module", params=formation.bundled_names())
+def bundled(request):
+    """(scenario, numpy outcome, fast outcome) on random designs, horizon shortened."""
+    scenario = formation.load_scenario(request.param, overrides={"time.horizon": HORIZON})
+    if not fast.supports(scenario.model):
+        pytest.skip(f"{request.param}: {'; '.join(fast.unsupported(scenario.model))}")
+    designs = random_designs(scenario, BATCH, seed=1)
+    if scenario.references:
+        designs = np.vstack([[ref["design"] for ref in scenario.references], designs])
+    params = scenario.candidate_params(designs)
+    return scenario, *both(scenario.model, params)
+
+
+@needs_numba
+def test_bundled_scenarios_agree_to_1e9(bundled):
+    _, a, b = bundled
+    assert_agree(a, b)
+
+
+@needs_numba
+def test_bundled_scenarios_bit_identical(bundled):
+    if not fast.power_loop():
+        pytest.skip("numpy's power loop could not be reused: the C library's pow differs in the "
+                    "last bit on some machines")
+    _, a, b = bundled
+    assert_identical(a, b)
+
+
+@needs_numba
+def test_bundled_settling_times_equal_in_steps(bundled):
+    scenario, a, b = bundled
+    dt = scenario.model.dt
+    x, y = a.metrics["settling_time"], b.metrics["settling_time"]
+    assert np.array_equal(np.round(x / dt), np.round(y / dt), equal_nan=True)
+
+
+@needs_numba
+def test_published_settling_times(paper, references):
+    outcome = engine.run(paper.model, paper.candidate_params(references), engine="fast")
+    assert [round(float(t) / paper.model.dt) for t in outcome.metrics["settling_time"]] == \
+        [1419, 340, 347]
+    assert outcome.failure == [None, None, None] and outcome.settled.all()
+    assert [round(float(d), 4) for d in outcome.metrics["min_agent_distance"]] == \
+        [2.1037, 2.1037, 2.1104]
+
+
+VARIANTS = {
+    "rk4 with drag": {"dynamics.integrator": "rk4", "dynamics.drag": 0.05},
+    "zoh with drag": {"dynamics.drag": 0.05},
+    "unit-vector repulsion": {"controller.terms.inter_agent_repulsion.kind": "unit-vector-repulsion"},
+    "surface-measured obstacle, p = 2": {"controller.terms.obstacle.measure": "surface",
+                                         "controller.terms.obstacle.power": 2.0},
+    "no acceleration limit": {"limits.max_acceleration": None},
+    "speed limit": {"limits.max_speed": 10.0},
+    "standard order": {"time.order": "standard"},
+    "hold-band from passage": {"settling": {"kind": "hold-band-settling", "hold": 2.0,
+                                            "trigger": "obstacle-passed"}},
+}
+
+
+@needs_numba
+@pytest.mark.parametrize("overrides", VARIANTS.values(), ids=VARIANTS.keys())
+def test_component_options_agree(overrides):
+    scenario = formation.load_scenario("paper", overrides={"time.horizon": 100.0, **overrides})
+    assert fast.supports(scenario.model)
+    a, b = both(scenario.model, scenario.candidate_params(random_designs(scenario, 8, seed=2)))
+    assert_agree(a, b)
+
+
+def replaced_models(paper):
+    model = dataclasses.replace(paper.model, steps=1000)
+    rng = np.random.default_rng(5)
+    circle = type(model.obstacles[0])
+    return {
+        "hysteresis schedule": dataclasses.replace(
+            model, schedule=HysteresisDistanceSwitch(switch_distance=50.0, hysteresis=5.0)),
+        "constant schedule": dataclasses.replace(model, schedule=ConstantSchedule()),
+        "settling cap": dataclasses.replace(model, settling_cap=10.0),
+        "no obstacles": dataclasses.replace(model, obstacles=[]),
+        "two obstacles": dataclasses.replace(
+            model, obstacles=[*model.obstacles, circle(center=[30.0, 40.0], radius=5.0)]),
+        "checks reversed": dataclasses.replace(model, checks=model.checks[::-1]),
+        "per-candidate initial state": dataclasses.replace(
+            model, initial_positions=model.initial_positions + rng.normal(0, 0.05, (8, 4, 2)),
+            initial_velocities=model.initial_velocities + rng.normal(0, 0.05, (8, 4, 2))),
+    }
+
+
+@needs_numba
+@pytest.mark.parametrize("name", ["hysteresis schedule", "constant schedule", "settling cap",
+                                  "no obstacles", "two obstacles", "checks reversed",
+                                  "per-candidate initial state"])
+def test_model_variants_agree(paper, name):
+    model = replaced_models(paper)[name]
+    a, b = both(model, paper.candidate_params(random_designs(paper, 8, seed=3)))
+    assert_agree(a, b)
+
+
+@needs_numba
+def test_non_finite_state_is_caught_like_numpy():
+    scenario = formation.load_scenario("paper", overrides={"time.horizon": 60.0,
+                                                           "limits.max_acceleration": None})
+    model = dataclasses.replace(scenario.model, checks=[FiniteState()])
+    designs = np.array([[20, 100, 50, 100, 30, 500], [100, 100, 100, 100, 100, 500]], float)
+    with np.errstate(all="ignore"):
+        a, b = both(model, scenario.candidate_params(designs))
+    assert b.failure == ["non-finite state"] * 2
+    assert_agree(a, b)
+
+
+# -- threads ----------------------------------------------------------------------
+
+@needs_numba
+def test_results_do_not_depend_on_threads(paper):
+    if fast.max_threads() < 2:
+        pytest.skip("numba offers a single thread")
+    scenario = formation.load_scenario("paper", overrides={"time.horizon": HORIZON})
+    params = scenario.candidate_params(random_designs(scenario, 24, seed=4))
+    one = fast.run(scenario.model, params, threads=1)
+    two = fast.run(scenario.model, params, threads=2)
+    for name in one.metrics:
+        assert np.array_equal(one.metrics[name], two.metrics[name], equal_nan=True), name
+    for field in ("steps", "settled", "partial"):
+        assert np.array_equal(getattr(one, field), getattr(two, field), equal_nan=True), field
+    assert one.failure == two.failure
+
+
+@needs_numba
+def test_threads_out_of_range(paper, references):
+    with pytest.raises(ValueError, match="threads"):
+        fast.run(paper.model, paper.candidate_params(references), threads=0)
+
+
+# -- dispatch and fallback --------------------------------------------------------
+
+class CustomMatch(LeaderVelocityMatch):
+    """A third party's subclass of a built-in term: no kernel."""
+
+
+class StrictSeparation(AgentSeparation):
+    reason = "too close"
+
+
+def with_custom_term(scenario):
+    terms = dict(scenario.model.terms)
+    terms["leader_velocity"] = CustomMatch()
+    return dataclasses.replace(scenario.model, terms=terms)
+
+
+def test_non_builtin_component_falls_back_to_numpy(paper, references, monkeypatch):
+    scenario = formation.load_scenario("paper", overrides={"time.horizon": 60.0})
+    model = with_custom_term(scenario)
+    assert not fast.supports(model)
+    assert any("terms.leader_velocity" in line and "CustomMatch" in line
+               for line in fast.unsupported(model))
+
+    def no_fast(*args, **kwargs):
+        raise AssertionError("the fast path was used for an unsupported model")
+
+    monkeypatch.setattr(fast, "run", no_fast)
+    outcome = engine.run(model, scenario.candidate_params(references))      # engine="auto"
+    assert outcome.failure == [None, None, None]
+
+
+def test_subclassed_check_has_no_kernel(paper):
+    model = dataclasses.replace(paper.model, checks=[StrictSeparation()])
+    assert not fast.supports(model)
+    assert "checks[0]" in fast.unsupported(model)[0]
+
+
+def test_engine_fast_with_unsupported_component_raises(paper, references):
+    model = with_custom_term(paper)
+    with pytest.raises(ValueError, match="terms.leader_velocity.*CustomMatch"):
+        engine.run(model, paper.candidate_params(references), engine="fast")
+
+
+def test_engine_keyword_is_checked(paper, references):
+    params = paper.candidate_params(references)
+    with pytest.raises(ValueError, match="engine must be one of"):
+        engine.run(paper.model, params, engine="cuda")
+    with pytest.raises(ValueError, match="record"):
+        engine.run(paper.model, params, record=True, engine="fast")
+
+
+@needs_numba
+def test_auto_uses_fast_path_unless_told_otherwise(paper, references, monkeypatch):
+    scenario = formation.load_scenario("paper", overrides={"time.horizon": 5.0})
+    params = scenario.candidate_params(references)
+    calls = []
+    real = fast.run
+
+    def spy(*args, **kwargs):
+        calls.append(1)
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(fast, "run", spy)
+    monkeypatch.delenv("FORMATION_ENGINE", raising=False)
+    engine.run(scenario.model, params)
+    assert calls == [1]
+    engine.run(scenario.model, params, record=True)            # recording: numpy
+    engine.run(scenario.model, params, engine="numpy")
+    monkeypatch.setenv("FORMATION_ENGINE", "numpy")
+    engine.run(scenario.model, params)
+    assert calls == [1]
+    engine.run(scenario.model, params, engine="fast")           # explicit beats the variable
+    assert calls == [1, 1]
+
+
+@needs_numba
+def test_outcome_fields_match_numpy_semantics(paper):
+    designs = np.array([[24.0777, 0.0021, 66.2946, 16.8299, 0.0, 50.8013],     # hits the obstacle
+                        [0.0, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013],     # agents collide
+                        [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]])
+    outcome = engine.run(paper.model, paper.candidate_params(designs), engine="fast")
+    assert isinstance(outcome, engine.Outcome)
+    assert outcome.failure == ["obstacle hit", "agent collision", None]
+    assert outcome.settled.dtype == bool and list(outcome.settled) == [False, False, True]
+    assert outcome.steps.dtype == np.int64
+    settling = outcome.metrics["settling_time"]
+    assert np.isnan(settling[:2]).all() and round(float(settling[2]), 1) == 34.0
+    assert list(outcome.metrics) == [m.result_name for m in paper.model.all_metrics]
+
+
+def test_without_numba_nothing_is_supported(paper, monkeypatch):
+    monkeypatch.setattr(fast, "numba", None)
+    assert not fast.supports(paper.model)
+    assert "numba" in fast.unsupported(paper.model)[0]
