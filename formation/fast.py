@@ -7,7 +7,7 @@ kernel; ``run(..., engine="numpy")`` or the environment variable
 
 Design
 ------
-* Every kernel is defined once, at module level, with ``@njit(cache=True)``:
+* Every kernel is defined once, at module level, with ``@njit(cache=True, error_model="numpy")``:
   compiled code goes to numba's disk cache and later processes load it in a
   fraction of a second instead of recompiling.
 * Components are *described*, not compiled: an adapter per built-in class
@@ -454,7 +454,7 @@ def _call_ufunc_loop(typingctx, address, call):
     return sig, codegen
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _nan_min(a, b):
     """``np.minimum``: nan if either is nan."""
     if a != a or b != b:
@@ -462,7 +462,7 @@ def _nan_min(a, b):
     return a if a <= b else b
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _nan_max(a, b):
     """``np.maximum``: nan if either is nan."""
     if a != a or b != b:
@@ -470,7 +470,7 @@ def _nan_max(a, b):
     return a if a >= b else b
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _block_sum(a, start, n):
     """numpy's pairwise_sum for a block of ``n <= 128`` values (8 accumulators)."""
     if n < 8:
@@ -500,7 +500,7 @@ def _block_sum(a, start, n):
     return res
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pairwise_sum(a, start, n):
     """numpy's pairwise summation of ``a[start:start + n]`` (``np.add.reduce`` of a contiguous run).
 
@@ -536,7 +536,7 @@ def _pairwise_sum(a, start, n):
         cur_start, cur_n = right_start[top - 1], right_n[top - 1]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _leader_state(t, ipar, fpar, points, units, arrive, rl, vl):
     dim = rl.shape[0]
     if ipar[I_LEADER] == LEADER_CONSTANT:
@@ -562,7 +562,7 @@ def _leader_state(t, ipar, fpar, points, units, arrive, rl, vl):
             rl[d] = points[leg, d] + vl[d] * elapsed
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _context(t, r, rl, vl, ipar, fpar, points, units, arrive, centers, radii, od, odir, passed):
     """The leader and obstacle part of a StepContext; returns its scalars.
 
@@ -627,13 +627,39 @@ def _context(t, r, rl, vl, ipar, fpar, points, units, arrive, centers, radii, od
     return leader_distance, all_passed, closest, clearance
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, term_vec, gains, tune,
-             ipar, fpar, acc, sat, push, pow_work, pow_call):
+             ipar, fpar, acc, sat, push, strength, pow_work, pow_call):
     """Sum the terms with the gains of ``mode`` and limit: fills ``acc`` (A, D) and ``sat`` (A,)."""
     n_agents, dim = r.shape
     n_obs = od.shape[0]
     n_terms = term_kind.shape[0]
+    loop = ipar[I_POW_LOOP]
+    for k in range(n_terms):
+        # obstacle strengths (reach / d) ** power of every agent and obstacle, in one call of
+        # numpy's power loop (bit-identical to ``array ** power``) or by the C library's pow
+        if term_kind[k] != TERM_OBSTACLE or n_obs == 0:
+            continue
+        reach = tune[b, k]
+        power = term_par[k, 0]
+        surface = term_par[k, 1] != 0.0
+        n = n_agents * n_obs
+        for i in range(n_agents):
+            for o in range(n_obs):
+                dist = od[o, i] - radii[o] if surface else od[o, i]
+                if loop != 0:
+                    pow_work[i * n_obs + o] = reach / dist
+                else:
+                    strength[k, i, o] = (reach / dist) ** power
+        if loop != 0:
+            pow_work[n] = power
+            pow_call[1] = pow_call[0] + 8 * n
+            pow_call[2] = pow_call[1] + 8
+            pow_call[3] = n
+            _call_ufunc_loop(loop, pow_call)
+            for i in range(n_agents):
+                for o in range(n_obs):
+                    strength[k, i, o] = pow_work[n + 1 + i * n_obs + o]
     for i in range(n_agents):
         for d in range(dim):
             acc[i, d] = 0.0
@@ -695,25 +721,9 @@ def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, term_v
                 for d in range(dim):
                     push[d] = -g * ((r[i, d] - rl[d]) - push[d])
             else:  # TERM_OBSTACLE
-                reach = tune[b, k]
-                power = term_par[k, 0]
-                surface = term_par[k, 1] != 0.0
-                loop = ipar[I_POW_LOOP]
-                if loop != 0:                  # numpy's own power loop: bit-identical strengths
-                    for o in range(n_obs):
-                        dist = od[o, i] - radii[o] if surface else od[o, i]
-                        pow_work[o] = reach / dist
-                    pow_work[n_obs] = power
-                    pow_call[3] = n_obs
-                    _call_ufunc_loop(loop, pow_call)
                 for o in range(n_obs):
-                    if loop != 0:
-                        strength = pow_work[n_obs + 1 + o]
-                    else:
-                        dist = od[o, i] - radii[o] if surface else od[o, i]
-                        strength = (reach / dist) ** power
                     for d in range(dim):
-                        push[d] += odir[o, i, d] * strength
+                        push[d] += odir[o, i, d] * strength[k, i, o]
                 for d in range(dim):
                     push[d] = g * push[d]
             if k == 0:
@@ -735,7 +745,7 @@ def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, term_v
                     acc[i, d] = acc[i, d] / norm * limit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _propagate(r, v, a, ipar, fpar, rn, vn):
     """Dynamics step then speed limit; ``rn``/``vn`` may alias ``r``/``v``."""
     n_agents, dim = r.shape
@@ -775,7 +785,7 @@ def _propagate(r, v, a, ipar, fpar, rn, vn):
                     vn[i, d] = vn[i, d] / speed * limit
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, error_model="numpy")
 def _velocity_error(v, vl, pair_buf, lag_buf):
     """formation_velocity_error with numpy's summation order."""
     n_agents, dim = v.shape
@@ -796,7 +806,7 @@ def _velocity_error(v, vl, pair_buf, lag_buf):
     return spread + math.sqrt(0.0 + _pairwise_sum(lag_buf, 0, q))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par, term_vec,
                   points, units, arrive, centers, radii, check_kind, check_par, metric_kind, fpar,
                   ipar, out_values, out_ints):
@@ -836,12 +846,12 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
     odir = np.empty((n_obs, n_agents, dim))
     passed = np.zeros(n_obs, dtype=np.bool_)
     push = np.empty(dim)
-    # the call of numpy's power loop: bases [0, O), exponent [O], results [O + 1, 2 O + 1)
-    pow_work = np.zeros(2 * n_obs + 1)
+    # obstacle strengths by term, agent, obstacle; the call of numpy's power loop on
+    # pow_work: bases [0, n), the exponent [n], results [n + 1, 2 n + 1) for n = A O
+    strength = np.zeros((term_kind.shape[0], n_agents, n_obs))
+    pow_work = np.zeros(2 * n_agents * n_obs + 1)
     pow_call = np.zeros(7, dtype=np.int64)     # args[3], dimensions[1], steps[3]
     pow_call[0] = pow_work.ctypes.data
-    pow_call[1] = pow_work.ctypes.data + 8 * n_obs
-    pow_call[2] = pow_call[1] + 8
     pow_call[4] = 8
     pow_call[5] = 0                            # a scalar exponent, as ``array ** power``
     pow_call[6] = 8
@@ -887,10 +897,12 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
         mode = 1 if avoiding else 0
         if paper:
             _control(b, mode, r_nxt, v_nxt, rl_nxt, vl_nxt, od, odir, radii, term_kind, term_par,
-                     term_vec, gains, tune, ipar, fpar, a_nxt, sat_nxt, push, pow_work, pow_call)
+                     term_vec, gains, tune, ipar, fpar, a_nxt, sat_nxt, push, strength, pow_work,
+                     pow_call)
         else:
             _control(b, mode, r_cur, v_cur, rl_cur, vl_cur, od, odir, radii, term_kind, term_par,
-                     term_vec, gains, tune, ipar, fpar, a_cur, sat_cur, push, pow_work, pow_call)
+                     term_vec, gains, tune, ipar, fpar, a_cur, sat_cur, push, strength, pow_work,
+                     pow_call)
 
         # -- observe the state at step k: checks in order, then every metric --
         for c in range(n_checks):
@@ -968,12 +980,17 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
             break
 
         if paper:
-            r_cur, r_nxt = r_nxt, r_cur
-            v_cur, v_nxt = v_nxt, v_cur
-            a_cur, a_nxt = a_nxt, a_cur
-            sat_cur, sat_nxt = sat_nxt, sat_cur
-            rl_cur, rl_nxt = rl_nxt, rl_cur
-            vl_cur, vl_nxt = vl_nxt, vl_cur
+            # step k+1 becomes the current one (copied: swapping array references in the
+            # loop would cost reference-count updates every step)
+            for i in range(n_agents):
+                for d in range(dim):
+                    r_cur[i, d] = r_nxt[i, d]
+                    v_cur[i, d] = v_nxt[i, d]
+                    a_cur[i, d] = a_nxt[i, d]
+                sat_cur[i] = sat_nxt[i]
+            for d in range(dim):
+                rl_cur[d] = rl_nxt[d]
+                vl_cur[d] = vl_nxt[d]
             lp_cur, close_cur, clear_cur = lp_nxt, close_nxt, clear_nxt
             t_cur = t_nxt
         else:
@@ -999,7 +1016,7 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
         out_values[b, 1 + n_metrics] = s_value if s_done else s_elapsed
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, error_model="numpy")
 def _run_serial(positions, velocities, gains, tune, switch, term_kind, term_par, term_vec, points,
                 units, arrive, centers, radii, check_kind, check_par, metric_kind, fpar, ipar,
                 out_values, out_ints):
@@ -1009,7 +1026,7 @@ def _run_serial(positions, velocities, gains, tune, switch, term_kind, term_par,
                       fpar, ipar, out_values, out_ints)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _run_parallel(workers, counter, positions, velocities, gains, tune, switch, term_kind,
                   term_par, term_vec, points, units, arrive, centers, radii, check_kind, check_par,
                   metric_kind, fpar, ipar, out_values, out_ints):

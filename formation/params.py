@@ -147,8 +147,8 @@ class Param:
             value = int(value)
         else:
             value = float(value)
-        if not math.isfinite(value) and not (math.isinf(value) and value in (self.lower, self.upper)):
-            raise ValueError(f"expected {self.expected()}, got {value!r}")
+        if not math.isfinite(value):
+            raise ValueError(f"expected {self.expected()} (finite), got {value!r}")
         too_low = value <= self.lower if self.lower_open else value < self.lower
         if too_low or value > self.upper:
             raise ValueError(f"expected {self.expected()}, got {value!r}")

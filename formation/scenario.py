@@ -53,6 +53,8 @@ DESIGN = (
     Param("fd_step", "-", "relative forward-difference step for gradient methods, "
           "h = fd_step * max(|x|, 1)", None, lower=0.0, lower_open=True, optional=True),
 )
+MAX_STEPS = 100_000_000
+"""Longest run, in steps: beyond it a horizon is almost certainly a typo."""
 DEFAULT_METRICS = ("min-agent-distance", "min-obstacle-clearance", "saturated-steps", "peak-speed",
                    "control-effort")
 REQUIRED_METRICS = {"min_agent_distance": "min-agent-distance",
@@ -293,9 +295,6 @@ def build(tree: LocatedDict, source: str) -> Scenario:
     time_node = w.mapping(tree, "time", "time")
     w.keys(time_node, "time", [p.name for p in TIME])
     dt, horizon, order = (w.field(time_node, p, "time") for p in TIME)
-    if math.isinf(horizon):
-        raise w.error(time_node, "horizon", "time.horizon", "expected a finite number of seconds, "
-                      "got inf")
     if horizon < dt:
         raise w.error(time_node, "horizon", "time.horizon", f"expected at least one step "
                       f"(>= time.dt = {dt:g}), got {horizon:g}")
@@ -318,6 +317,9 @@ def build(tree: LocatedDict, source: str) -> Scenario:
     metrics = _metrics(w, tree)
     positions, velocities = build_initial(w, agents, count, dim, leader)
     steps = int(math.floor(horizon / dt + 1e-9))
+    if steps > MAX_STEPS:
+        raise w.error(time_node, "horizon", "time.horizon", f"expected at most {MAX_STEPS:,} steps "
+                      f"(horizon / dt), got {steps:,}")
     model = Model(dynamics, terms, schedule, leader, obstacles, limits, checks, settling, metrics,
                   positions, velocities, dt, steps, order)
     design = _design(w, tree, model, schedule.modes)
@@ -527,8 +529,10 @@ def _resolve_gains(w: Where, tree, model, gains, design: DesignMap, modes) -> No
         for term_id, values in gains[mode].items():
             for gain, value in values.items():
                 if value is None:
+                    what = "gain" if len(values) == 1 else f"gain {gain!r}"
                     raise w.error(table_node[mode], term_id, f"controller.gains.{mode}.{term_id}",
-                                  f"gain {gain!r} is missing: give it here or set it by a design variable")
+                                  f"the {mode} {what} of term {term_id!r} is missing: give it here "
+                                  f"or set it by a design variable")
 
 
 def _resolve_tunable(w: Where, tree, model: Model, var: DesignVariable) -> None:

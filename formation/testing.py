@@ -40,6 +40,7 @@ For every component (any group):
   ``np.array_equal``; for stateful components (schedules, metrics) over a
   whole synthetic run, including a run whose batch is compacted half-way
   (finished candidates removed, as the engine does);
+- the sample parameters pass ``check_dimensions(A, D)`` for each size checked;
 - outputs are ``numpy.ndarray`` of the contract's shape and dtype (float64
   for numbers, bool for masks, an integer dtype for modes) and finite on
   valid input.
@@ -688,6 +689,7 @@ class _Checker:
             return
         with_context = self.group in ("terms", "checks", "schedules", "metrics")
         for dim in dims:
+            self.check_dimensions(dim)
             for obstacles in (OBSTACLE_COUNTS if with_context else (None,)):
                 outer = self.where
                 self.where = f"{outer}, D={dim}" + (f", O={obstacles}" if with_context else "")
@@ -695,6 +697,19 @@ class _Checker:
                     method(dim, obstacles)
                 finally:
                     self.where = outer
+
+    def check_dimensions(self, dim: int) -> None:
+        """The sample parameters must suit the checked size (``Component.check_dimensions``)."""
+        method = getattr(self.instance, "check_dimensions", None)
+        if method is None:
+            return
+        try:
+            method(AGENTS, dim)
+        except ValueError as exc:
+            raise self.fail(f"{self.name}.check_dimensions({AGENTS}, {dim}) refused the sample "
+                            f"parameters ({exc}); give sample parameters sized for A = {AGENTS} "
+                            f"agents in D = {dim}, or restrict the dimensions (dims=, "
+                            "conformance_dims)") from exc
 
     # stateless, context-based groups share one driver
     def stateless(self, method: str, stage: str, dim: int, obstacles: int, extra, validate):

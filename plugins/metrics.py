@@ -134,8 +134,11 @@ class HoldBandSettling(SettlingMetric):
             start = state["passage"]
         state["value"][held] = (state["entered"] - start)[held]
         state["done"] |= held
+        # counted so far: from the clock's start to now, or to the band entry while inside,
+        # so it never decreases and equals the settling time when the hold completes
         running = ~state["done"] & ~np.isnan(start)
-        state["elapsed"][running] = t - start[running]
+        counted = np.where(inside, state["entered"], t) - start
+        state["elapsed"][running] = counted[running]
 
     def partial(self, state):
         return np.where(state["done"], state["value"], state["elapsed"])

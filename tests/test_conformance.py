@@ -19,13 +19,8 @@ from formation.registry import Entry, Registry
 PLUGINS = kit.registered_plugins()
 
 
-KNOWN_BUGS = {
-    # HoldBandSettling.partial returns the elapsed time until the run settles, then the
-    # (smaller) settling time: it drops by about `hold` at settling, against the
-    # SettlingMetric.partial contract ("never decreases"); a cap can then stop a run that
-    # would settle below the cap. formation/fast.py mirrors the same rule.
-    ("metrics", "hold-band-settling"): "HoldBandSettling.partial decreases when the run settles",
-}
+KNOWN_BUGS: dict = {}
+"""(group, name) -> reason, for a registered plug-in known to break the contract (none now)."""
 
 
 def _param(group, name):
@@ -544,3 +539,15 @@ def test_make_run_passes_the_obstacle():
     modes = np.array([ctx.mode for ctx in run])
     assert modes[0].tolist() == [0, 0, 0] and modes[-1].tolist() == [1, 1, 1]
     assert min(np.min(ctx.clearance) for ctx in run) > 0.0
+
+
+def test_sample_parameters_sized_for_other_agents_fail():
+    class PerAgent(GoodTerm):
+        params = GoodTerm.params + (Param("weights", "-", "one per agent", [1.0, 1.0],
+                                          kind="vector"),)
+
+        def check_dimensions(self, agents, dim):
+            if len(self.weights) != agents:
+                raise ValueError(f"weights: expected {agents} values, got {len(self.weights)}")
+    fails(PerAgent, "check_dimensions(4, 2) refused the sample parameters", "weights: expected 4")
+    kit.check_plugin(PerAgent, params={"weights": [1.0, 2.0, 3.0, 4.0]})

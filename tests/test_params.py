@@ -45,11 +45,11 @@ def test_not_a_valid_number(value):
         Param("x", "m", "doc").check(value)
 
 
-def test_infinity_allowed_only_as_the_bound():
+def test_infinity_is_never_a_valid_value():
     p = Param("x", "m", "doc", lower=0.0, upper=math.inf)
-    assert p.check(math.inf) == math.inf
-    with pytest.raises(ValueError):
-        p.check(-math.inf)
+    for bad in (math.inf, -math.inf):
+        with pytest.raises(ValueError, match="finite"):
+            p.check(bad)
 
 
 def test_closed_and_open_intervals():

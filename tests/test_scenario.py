@@ -242,4 +242,9 @@ def test_infinite_horizon_is_refused(base_path):
     with pytest.raises(ScenarioError) as caught:
         formation.load_scenario(base_path, overrides=["time.horizon=.inf"])
     assert caught.value.path == "time.horizon"
-    assert "expected a finite number" in str(caught.value)
+    assert "finite" in str(caught.value)
+
+
+def test_absurd_horizon_is_refused(base_path):
+    with pytest.raises(ScenarioError, match="at most"):
+        formation.load_scenario(base_path, overrides=["time.horizon=1e300"])
