@@ -33,8 +33,9 @@ from formation import engine, fast
 
 COLD = ("import time; t = time.perf_counter(); import formation.fast as f; f.warmup(); "
         "import formation; s = formation.load_scenario('paper'); "
-        "from formation import engine; engine.run(s.model, s.candidate_params(s.design.initial[None]),"
-        " engine='fast'); print(time.perf_counter() - t)")
+        "from formation import engine; "
+        "engine.run(s.model, s.candidate_params(s.design.initial[None]), engine='fast'); "
+        "print(time.perf_counter() - t)")
 
 
 def cold_start(cache_dir: str) -> float:
@@ -84,6 +85,8 @@ def main(argv=None) -> int:
     print(f"paper scenario, {len(designs)} designs uniform in the bounds (seed {args.seed}); "
           f"numba {fast.numba.__version__}, {cores} threads available; "
           f"numpy power loop reused: {bool(fast.power_loop())}")
+    print(f"load average before: {os.getloadavg()[0]:.2f} (other processes skew the figures, "
+          f"the threaded ones most)")
 
     if not args.no_cold:
         with tempfile.TemporaryDirectory() as cache:
@@ -125,9 +128,11 @@ def main(argv=None) -> int:
     a, b = numpy_64[0], fast_64[0]
     same = (np.array_equal(a.steps, b.steps) and a.failure == b.failure
             and all(np.array_equal(a.metrics[k], b.metrics[k], equal_nan=True) for k in a.metrics))
-    worst = max(float(np.nanmax(np.abs(a.metrics[k] - b.metrics[k]), initial=0.0)) for k in a.metrics)
+    worst = max(float(np.nanmax(np.abs(a.metrics[k] - b.metrics[k]), initial=0.0))
+                for k in a.metrics)
     print(f"\nbatch-64 outcomes, numpy vs fast: bit-identical {same}, largest metric difference "
           f"{worst:.3g}")
+    print(f"load average after: {os.getloadavg()[0]:.2f}")
     return 0
 
 

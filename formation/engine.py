@@ -318,7 +318,8 @@ def run(model: Model, params: CandidateParams, record: bool = False,
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if engine == "fast" and record:
-        raise ValueError("engine='fast' does not record traces; use engine='numpy' with record=True")
+        raise ValueError("engine='fast' does not record traces; use engine='numpy' with "
+                         "record=True")
     if engine == "fast" or (engine == "auto" and not record
                             and os.environ.get("FORMATION_ENGINE", "").strip().lower() != "numpy"):
         from . import fast

@@ -3,13 +3,15 @@
 :func:`formation.engine.run` dispatches here on its own when nothing is
 recorded and :func:`supports` says every component of the model has a
 kernel; ``run(..., engine="numpy")`` or the environment variable
-``FORMATION_ENGINE=numpy`` keeps the numpy path.
+``FORMATION_ENGINE=numpy`` keeps the numpy path. Results are the numpy
+path's, bit for bit (see *Arithmetic*).
 
 Design
 ------
-* Every kernel is defined once, at module level, with ``@njit(cache=True, error_model="numpy")``:
-  compiled code goes to numba's disk cache and later processes load it in a
-  fraction of a second instead of recompiling.
+* Every kernel is defined once, at module level, with ``@njit(cache=True)``:
+  compiled code goes to numba's disk cache and later processes load it in
+  well under a second instead of recompiling (the first compile takes about
+  20 s).
 * Components are *described*, not compiled: an adapter per built-in class
   (the ``*_ADAPTERS`` tables, keyed on the exact class) packs its kind and
   static parameters into small float64/int64 arrays, and the kernels branch
@@ -22,13 +24,29 @@ Design
   ``threads`` workers through an atomic counter (load balancing for runs of
   very different lengths); which thread runs a candidate never changes its
   numbers, so results are bit-identical for any thread count.
-* The arithmetic follows ``formation/engine.py`` and the plug-ins operation
-  by operation (same association, sums over ``j`` including ``j == i``, the
-  ``inf`` diagonal, numpy's pairwise summation where numpy uses it), so the
-  two paths agree to rounding. The one known source of difference is
-  ``x ** p`` of the obstacle term: numba calls the C library's ``pow``,
-  while numpy on AVX-512 machines uses its own SIMD ``pow``, which differs
-  in the last bit for a few percent of arguments.
+
+Arithmetic
+----------
+The kernels follow ``formation/engine.py`` and the plug-ins operation by
+operation: the same association, sums over ``j`` in ascending order with
+``j == i`` included (the ``inf`` diagonal), numpy's pairwise summation where
+numpy reduces a contiguous block (:func:`_pairwise_sum`), ``nan``-propagating
+minima and maxima, and numpy's division semantics (``error_model="numpy"``:
+``x / 0`` is ``inf`` or ``nan``, never an exception). ``array ** p`` in
+numpy runs numpy's own power loop (on AVX-512 machines a SIMD pow that
+differs from the C library's in the last bit for a few percent of
+arguments, enough to change a long chaotic run), so the obstacle term calls
+that very loop (:func:`power_loop`) and falls back to the C library's pow
+only if the loop cannot be found and verified.
+
+Speed
+-----
+About 0.5 us per candidate-step on one core for the paper's four agents.
+Two things matter for that: the helpers called every step are compiled
+with ``_nrt=False`` (numba otherwise updates the reference count of every
+array argument on entry and exit, an atomic operation each), and the
+per-agent sums are kept in local variables, not written to and read back
+from small arrays.
 """
 
 from __future__ import annotations
@@ -195,7 +213,8 @@ def _leader_waypoints(leader):
     if leader.after_end not in ("continue", "stop"):
         raise _NoKernel(f"after_end={leader.after_end!r}")
     return (LEADER_WAYPOINTS, np.asarray(leader._points, dtype=np.float64),
-            np.asarray(leader._units, dtype=np.float64), np.asarray(leader._arrive, dtype=np.float64),
+            np.asarray(leader._units, dtype=np.float64),
+            np.asarray(leader._arrive, dtype=np.float64),
             float(leader.speed), int(leader.after_end == "stop"))
 
 
@@ -294,8 +313,8 @@ def unsupported(model: Model) -> list[str]:
             else:
                 adapter(component)
         except _NoKernel as exc:
-            problems.append(f"{label}: {type(component).__qualname__} option {exc} has no fast-path "
-                            f"kernel")
+            problems.append(f"{label}: {type(component).__qualname__} option {exc} has no "
+                            f"fast-path kernel")
     return problems
 
 
@@ -341,7 +360,8 @@ def _pack(model: Model, params: CandidateParams):
     positions = _initial(model.initial_positions, batch)
     velocities = _initial(model.initial_velocities, batch)
     if positions.shape[0] != batch or velocities.shape[0] != batch:
-        raise ValueError(f"initial state holds {positions.shape[0]} candidates, the parameters {batch}")
+        raise ValueError(f"initial state holds {positions.shape[0]} candidates, the parameters "
+                         f"{batch}")
     agents, dim = positions.shape[1:]
     term_vec = np.zeros((n_terms, agents, dim))
     gains = np.zeros((batch, n_terms, n_modes))
@@ -367,8 +387,11 @@ def _pack(model: Model, params: CandidateParams):
     code, hysteresis, tunable = SCHEDULE_ADAPTERS[type(model.schedule)](model.schedule)
     ipar[I_SCHED] = code
     fpar[F_HYSTERESIS] = hysteresis
-    switch = (np.zeros(batch) if tunable is None else
-              _candidate_values(params, "schedule", tunable, getattr(model.schedule, tunable), batch))
+    if tunable is None:
+        switch = np.zeros(batch)
+    else:
+        switch = _candidate_values(params, "schedule", tunable, getattr(model.schedule, tunable),
+                                   batch)
 
     code, points, units, arrive, speed, stop = LEADER_ADAPTERS[type(model.leader)](model.leader)
     ipar[I_LEADER] = code
@@ -387,7 +410,8 @@ def _pack(model: Model, params: CandidateParams):
     check_kind = np.array([k for k, _ in described], dtype=np.int64)
     check_par = np.array([p for _, p in described], dtype=np.float64)
 
-    code, tolerance, hold_slack, trigger_switch = SETTLING_ADAPTERS[type(model.settling)](model.settling)
+    settling = SETTLING_ADAPTERS[type(model.settling)]
+    code, tolerance, hold_slack, trigger_switch = settling(model.settling)
     ipar[I_SETTLE], ipar[I_TRIGGER_SWITCH] = code, trigger_switch
     fpar[F_TOLERANCE], fpar[F_HOLD_SLACK] = tolerance, hold_slack
     metric_kind = np.array([METRIC_ADAPTERS[type(m)](m) for m in model.metrics], dtype=np.int64)
@@ -454,7 +478,7 @@ def _call_ufunc_loop(typingctx, address, call):
     return sig, codegen
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _nan_min(a, b):
     """``np.minimum``: nan if either is nan."""
     if a != a or b != b:
@@ -462,7 +486,7 @@ def _nan_min(a, b):
     return a if a <= b else b
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _nan_max(a, b):
     """``np.maximum``: nan if either is nan."""
     if a != a or b != b:
@@ -470,7 +494,7 @@ def _nan_max(a, b):
     return a if a >= b else b
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _block_sum(a, start, n):
     """numpy's pairwise_sum for a block of ``n <= 128`` values (8 accumulators)."""
     if n < 8:
@@ -500,20 +524,20 @@ def _block_sum(a, start, n):
     return res
 
 
-@njit(cache=True, error_model="numpy")
-def _pairwise_sum(a, start, n):
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _pairwise_sum(a, start, n, stack, left):
     """numpy's pairwise summation of ``a[start:start + n]`` (``np.add.reduce`` of a contiguous run).
 
     Above 128 values numpy splits the run in two halves (the first a multiple
-    of 8 long) and adds the halves' sums; done here with an explicit stack,
+    of 8 long) and adds the halves' sums; done here with an explicit stack
+    (``stack`` int64 (3, 64), ``left`` float64 (64,), the caller's scratch),
     since numba's disk cache does not handle recursive functions.
     """
     if n <= 128:
         return _block_sum(a, start, n)
-    right_start = np.empty(64, dtype=np.int64)
-    right_n = np.empty(64, dtype=np.int64)
-    left = np.empty(64)
-    stage = np.zeros(64, dtype=np.int64)       # 0: computing the left half, 1: the right half
+    right_start = stack[0]
+    right_n = stack[1]
+    stage = stack[2]                           # 0: computing the left half, 1: the right half
     top = 0
     cur_start, cur_n = start, n
     while True:
@@ -536,7 +560,7 @@ def _pairwise_sum(a, start, n):
         cur_start, cur_n = right_start[top - 1], right_n[top - 1]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _leader_state(t, ipar, fpar, points, units, arrive, rl, vl):
     dim = rl.shape[0]
     if ipar[I_LEADER] == LEADER_CONSTANT:
@@ -562,7 +586,7 @@ def _leader_state(t, ipar, fpar, points, units, arrive, rl, vl):
             rl[d] = points[leg, d] + vl[d] * elapsed
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _context(t, r, rl, vl, ipar, fpar, points, units, arrive, centers, radii, od, odir, passed):
     """The leader and obstacle part of a StepContext; returns its scalars.
 
@@ -627,11 +651,16 @@ def _context(t, r, rl, vl, ipar, fpar, points, units, arrive, centers, radii, od
     return leader_distance, all_passed, closest, clearance
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, term_vec, gains, tune,
-             ipar, fpar, acc, sat, push, strength, pow_work, pow_call):
-    """Sum the terms with the gains of ``mode`` and limit: fills ``acc`` (A, D) and ``sat`` (A,)."""
+             ipar, fpar, acc, sat, strength, pow_work, pow_call):
+    """Sum the terms with the gains of ``mode`` and limit: fills ``acc`` (A, D) and ``sat`` (A,).
+
+    Per agent, the components are accumulated in local variables (x, y and,
+    in 3-D, z) in the numpy path's order of operations.
+    """
     n_agents, dim = r.shape
+    three = dim == 3
     n_obs = od.shape[0]
     n_terms = term_kind.shape[0]
     loop = ipar[I_POW_LOOP]
@@ -660,51 +689,72 @@ def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, term_v
             for i in range(n_agents):
                 for o in range(n_obs):
                     strength[k, i, o] = pow_work[n + 1 + i * n_obs + o]
+    limited = ipar[I_HAS_ACC] == 1
+    limit = fpar[F_MAX_ACC]
     for i in range(n_agents):
-        for d in range(dim):
-            acc[i, d] = 0.0
+        rx, ry = r[i, 0], r[i, 1]
+        rz = r[i, 2] if three else 0.0
+        ax = ay = az = 0.0
         for k in range(n_terms):
             kind = term_kind[k]
             g = gains[b, k, mode]
-            for d in range(dim):
-                push[d] = 0.0
+            px = py = pz = 0.0
             if kind == TERM_INVERSE_DISTANCE or kind == TERM_UNIT_VECTOR:
-                for j in range(n_agents):
+                for j in range(n_agents):       # j == i adds (r_i - r_i) / inf, as numpy does
+                    dx = rx - r[j, 0]
+                    dy = ry - r[j, 1]
+                    dz = rz - r[j, 2] if three else 0.0
                     if j == i:
                         d2 = np.inf
                     else:
                         d2 = 0.0
-                        for d in range(dim):
-                            x = r[i, d] - r[j, d]
-                            d2 += x * x
+                        d2 += dx * dx
+                        d2 += dy * dy
+                        if three:
+                            d2 += dz * dz
                     if kind == TERM_UNIT_VECTOR:
                         d2 = math.sqrt(d2)
-                    for d in range(dim):
-                        push[d] += (r[i, d] - r[j, d]) / d2
-                for d in range(dim):
-                    push[d] = g * push[d]
+                    px += dx / d2
+                    py += dy / d2
+                    if three:
+                        pz += dz / d2
+                px = g * px
+                py = g * py
+                pz = g * pz
             elif kind == TERM_VELOCITY_CONSENSUS:
+                vx, vy = v[i, 0], v[i, 1]
+                vz = v[i, 2] if three else 0.0
                 for j in range(n_agents):
-                    for d in range(dim):
-                        push[d] += v[i, d] - v[j, d]
-                for d in range(dim):
-                    push[d] = -g * push[d]
+                    px += vx - v[j, 0]
+                    py += vy - v[j, 1]
+                    if three:
+                        pz += vz - v[j, 2]
+                px = -g * px
+                py = -g * py
+                pz = -g * pz
             elif kind == TERM_RING_SPRING:
+                ox = rx - rl[0]
+                oy = ry - rl[1]
+                oz = rz - rl[2] if three else 0.0
                 s = 0.0
-                for d in range(dim):
-                    x = r[i, d] - rl[d]
-                    s += x * x
+                s += ox * ox
+                s += oy * oy
+                if three:
+                    s += oz * oz
                 dist = math.sqrt(s)
                 stretch = dist - term_par[k, 0]
-                for d in range(dim):
-                    push[d] = -g * ((r[i, d] - rl[d]) / dist * stretch)
+                px = -g * (ox / dist * stretch)
+                py = -g * (oy / dist * stretch)
+                pz = -g * (oz / dist * stretch)
             elif kind == TERM_VELOCITY_MATCH:
-                for d in range(dim):
-                    push[d] = -g * (v[i, d] - vl[d])
+                px = -g * (v[i, 0] - vl[0])
+                py = -g * (v[i, 1] - vl[1])
+                if three:
+                    pz = -g * (v[i, 2] - vl[2])
             elif kind == TERM_OFFSET_SPRING:
-                for d in range(dim):
-                    push[d] = term_vec[k, i, d]         # the slot, world frame
-                if term_par[k, 0] != 0.0:               # heading frame: turn the slot
+                sx, sy = term_vec[k, i, 0], term_vec[k, i, 1]     # the slot, world frame
+                sz = term_vec[k, i, 2] if three else 0.0
+                if term_par[k, 0] != 0.0:                          # heading frame: turn it
                     s = 0.0
                     s += vl[0] * vl[0]
                     s += vl[1] * vl[1]
@@ -715,37 +765,48 @@ def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, term_v
                     else:
                         cos = 1.0
                         sin = 0.0
-                    o0, o1 = term_vec[k, i, 0], term_vec[k, i, 1]
-                    push[0] = cos * o0 - sin * o1
-                    push[1] = sin * o0 + cos * o1
-                for d in range(dim):
-                    push[d] = -g * ((r[i, d] - rl[d]) - push[d])
+                    sx, sy = cos * sx - sin * sy, sin * sx + cos * sy
+                px = -g * ((rx - rl[0]) - sx)
+                py = -g * ((ry - rl[1]) - sy)
+                if three:
+                    pz = -g * ((rz - rl[2]) - sz)
             else:  # TERM_OBSTACLE
                 for o in range(n_obs):
-                    for d in range(dim):
-                        push[d] += odir[o, i, d] * strength[k, i, o]
-                for d in range(dim):
-                    push[d] = g * push[d]
+                    w = strength[k, i, o]
+                    px += odir[o, i, 0] * w
+                    py += odir[o, i, 1] * w
+                    if three:
+                        pz += odir[o, i, 2] * w
+                px = g * px
+                py = g * py
+                pz = g * pz
             if k == 0:
-                for d in range(dim):
-                    acc[i, d] = push[d]
+                ax, ay, az = px, py, pz
             else:
-                for d in range(dim):
-                    acc[i, d] = acc[i, d] + push[d]
-        sat[i] = False
-        if ipar[I_HAS_ACC] == 1:
+                ax = ax + px
+                ay = ay + py
+                az = az + pz
+        clipped = False
+        if limited:
             s = 0.0
-            for d in range(dim):
-                s += acc[i, d] * acc[i, d]
+            s += ax * ax
+            s += ay * ay
+            if three:
+                s += az * az
             norm = math.sqrt(s)
-            limit = fpar[F_MAX_ACC]
             if norm > limit:
-                sat[i] = True
-                for d in range(dim):
-                    acc[i, d] = acc[i, d] / norm * limit
+                clipped = True
+                ax = ax / norm * limit
+                ay = ay / norm * limit
+                az = az / norm * limit
+        acc[i, 0] = ax
+        acc[i, 1] = ay
+        if three:
+            acc[i, 2] = az
+        sat[i] = clipped
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _propagate(r, v, a, ipar, fpar, rn, vn):
     """Dynamics step then speed limit; ``rn``/``vn`` may alias ``r``/``v``."""
     n_agents, dim = r.shape
@@ -785,8 +846,8 @@ def _propagate(r, v, a, ipar, fpar, rn, vn):
                     vn[i, d] = vn[i, d] / speed * limit
 
 
-@njit(cache=True, error_model="numpy")
-def _velocity_error(v, vl, pair_buf, lag_buf):
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _velocity_error(v, vl, pair_buf, lag_buf, stack, left):
     """formation_velocity_error with numpy's summation order."""
     n_agents, dim = v.shape
     p = 0
@@ -802,8 +863,8 @@ def _velocity_error(v, vl, pair_buf, lag_buf):
             x = v[i, d] - vl[d]
             lag_buf[q] = x * x
             q += 1
-    spread = math.sqrt(0.0 + _pairwise_sum(pair_buf, 0, p))
-    return spread + math.sqrt(0.0 + _pairwise_sum(lag_buf, 0, q))
+    spread = math.sqrt(0.0 + _pairwise_sum(pair_buf, 0, p, stack, left))
+    return spread + math.sqrt(0.0 + _pairwise_sum(lag_buf, 0, q, stack, left))
 
 
 @njit(cache=True, error_model="numpy")
@@ -845,7 +906,6 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
     od = np.empty((n_obs, n_agents))
     odir = np.empty((n_obs, n_agents, dim))
     passed = np.zeros(n_obs, dtype=np.bool_)
-    push = np.empty(dim)
     # obstacle strengths by term, agent, obstacle; the call of numpy's power loop on
     # pow_work: bases [0, n), the exponent [n], results [n + 1, 2 n + 1) for n = A O
     strength = np.zeros((term_kind.shape[0], n_agents, n_obs))
@@ -857,6 +917,8 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
     pow_call[6] = 8
     pair_buf = np.empty(max(n_agents * (n_agents - 1) // 2 * dim, 1))
     lag_buf = np.empty(n_agents * dim)
+    sum_stack = np.zeros((3, 64), dtype=np.int64)      # scratch of _pairwise_sum
+    sum_left = np.zeros(64)
     values = np.empty(n_metrics)
     for m in range(n_metrics):
         kind = metric_kind[m]
@@ -897,11 +959,11 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
         mode = 1 if avoiding else 0
         if paper:
             _control(b, mode, r_nxt, v_nxt, rl_nxt, vl_nxt, od, odir, radii, term_kind, term_par,
-                     term_vec, gains, tune, ipar, fpar, a_nxt, sat_nxt, push, strength, pow_work,
+                     term_vec, gains, tune, ipar, fpar, a_nxt, sat_nxt, strength, pow_work,
                      pow_call)
         else:
             _control(b, mode, r_cur, v_cur, rl_cur, vl_cur, od, odir, radii, term_kind, term_par,
-                     term_vec, gains, tune, ipar, fpar, a_cur, sat_cur, push, strength, pow_work,
+                     term_vec, gains, tune, ipar, fpar, a_cur, sat_cur, strength, pow_work,
                      pow_call)
 
         # -- observe the state at step k: checks in order, then every metric --
@@ -920,7 +982,7 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
             if hit:
                 reason = c
                 break
-        settled = _velocity_error(v_cur, vl_cur, pair_buf, lag_buf) < tolerance
+        settled = _velocity_error(v_cur, vl_cur, pair_buf, lag_buf, sum_stack, sum_left) < tolerance
         if settle == SETTLE_PAPER:
             s_done = s_done or (lp_cur and settled)
             if not s_done and mode > 0 and not settled:
@@ -945,7 +1007,8 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
                 s_value = s_entered - start
             s_done = s_done or held
             if not s_done and start == start:
-                s_elapsed = t_cur - start
+                # counted so far: to the band entry while inside, else to now (never decreases)
+                s_elapsed = (s_entered if inside else t_cur) - start
             partial = s_value if s_done else s_elapsed
         for m in range(n_metrics):
             kind = metric_kind[m]
@@ -974,7 +1037,7 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
                     for d in range(dim):
                         lag_buf[q] = a_cur[i, d] * a_cur[i, d]
                         q += 1
-                values[m] += (0.0 + _pairwise_sum(lag_buf, 0, q)) * dt
+                values[m] += (0.0 + _pairwise_sum(lag_buf, 0, q, sum_stack, sum_left)) * dt
         if reason >= 0 or s_done or (has_cap and partial >= cap):
             finished_at = step + 1
             break
@@ -1129,7 +1192,7 @@ _PARALLEL_LOCK = threading.Lock()  # numba's workqueue layer must not be entered
 
 
 def max_threads() -> int:
-    """The most threads the fast path may use (numba's ``NUMBA_NUM_THREADS``, all cores by default)."""
+    """The most threads the fast path may use: ``NUMBA_NUM_THREADS`` (default: all cores)."""
     return int(numba.config.NUMBA_NUM_THREADS) if numba is not None else 1
 
 
@@ -1160,7 +1223,8 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
     limit = max_threads()
     threads = limit if threads is None else int(threads)
     if not 1 <= threads <= limit:
-        raise ValueError(f"threads must be between 1 and {limit} (NUMBA_NUM_THREADS), got {threads}")
+        raise ValueError(f"threads must be between 1 and {limit} (NUMBA_NUM_THREADS), "
+                         f"got {threads}")
     packed = _pack(model, params)
     batch = packed[0].shape[0]
     n_metrics = len(model.metrics)

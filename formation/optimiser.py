@@ -9,9 +9,11 @@ every random number from the ``rng`` it is given, so the same seed gives the
 same run bit for bit. It never sees scenarios, terms or the engine: only the
 problem's bounds, initial point, evaluations and constraints.
 
-Local methods set ``local = True``; the driver then runs them from
-``starts`` points (the scenario's initial point first, then seeded uniform
-draws within the bounds), sharing the budget equally.
+Local methods set ``local = True``; the driver then runs them from several
+points: the scenario's initial point first, then seeded uniform draws within
+the bounds. With ``starts: null`` (the default) it starts again whenever a run
+converges, until the budget is spent, so every method of a comparison uses
+the same budget; with ``starts: N`` the budget is shared equally by N runs.
 """
 
 from __future__ import annotations
@@ -52,8 +54,9 @@ class Optimiser(Component, ABC):
         """
 
 
-LOCAL_PARAMS = (Param("starts", "-", "number of starting points (the initial point first, then "
-                      "seeded uniform draws)", 1, kind="int", lower=1),)
+LOCAL_PARAMS = (Param("starts", "-", "number of starting points, the initial point first, then "
+                      "seeded uniform draws (null: start again after each convergence until the "
+                      "budget is spent)", None, kind="int", lower=1, optional=True),)
 
 
 @dataclass
@@ -91,20 +94,23 @@ def optimise(problem: Problem, optimiser: Optimiser, seed: int) -> OptimisationR
         raise ValueError("an optimisation needs a budget (Problem(budget=N))")
     rng = np.random.default_rng(seed)
     starts = getattr(optimiser, "starts", 1) if optimiser.local else 1
-    points = [problem.x0] + [rng.uniform(problem.lower, problem.upper) for _ in range(starts - 1)]
     begin = time.perf_counter()
     returned = []
-    for k, x0 in enumerate(points):
-        share = int(problem.remaining) // (starts - k)
+    x0 = problem.x0
+    k = 0
+    while problem.remaining > 0 and (starts is None or k < starts):
+        share = int(problem.remaining) if starts is None else int(problem.remaining) // (starts - k)
         if share <= 0:
             break
-        stop_at = problem.evaluations + share
+        before = problem.evaluations
         try:
-            returned.append(optimiser.search(_Slice(problem, stop_at), x0, share, rng))
+            returned.append(optimiser.search(_Slice(problem, before + share), x0, share, rng))
         except BudgetExhausted:
             returned.append(None)
-        if problem.remaining <= 0:
+        if problem.evaluations == before:  # a start that evaluates nothing would loop for ever
             break
+        k += 1
+        x0 = rng.uniform(problem.lower, problem.upper)
     best = problem.best
     return OptimisationResult(best.design, best.objective, best.feasible, problem.evaluations,
                               returned, np.array(problem.history), time.perf_counter() - begin)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from formation.optimiser import Optimiser
+from formation.optimiser import LOCAL_PARAMS, Optimiser
 from formation.params import Param
 from formation.problem import BudgetExhausted
 
@@ -132,15 +132,15 @@ class PatternSearch(Optimiser):
 
     Parameters
     ----------
-    starts : int
-        Multistart count.
+    starts : int or None
+        Multistart count (null: until the budget is spent).
     init_delta : float
         Initial exploration step, relative to the bound range.
     """
 
     local = True
     params = (
-        Param("starts", "-", "number of starting points", 1, kind="int", lower=1),
+        LOCAL_PARAMS[0],
         Param("init_delta", "-", "initial exploration step, relative to the bound range", 0.25,
               lower=0.0, lower_open=True),
     )

@@ -23,18 +23,11 @@ REL_STEP = Param("rel_step", "-", "relative forward-difference step per variable
                  kind="vector", optional=True)
 
 
-class _Stalled(Exception):
-    """No improvement for ``patience`` evaluations: restart from the best point."""
-
-
 class _Differences:
     """Objective, constraints and their forward differences, memoised by point."""
 
-    def __init__(self, problem, rel_step, patience=None):
+    def __init__(self, problem, rel_step):
         self.problem = problem
-        self.patience = patience
-        self.best_merit = np.inf
-        self.last_gain = problem.evaluations
         self.rel = self._steps(problem, rel_step)
         self.values: dict[bytes, tuple[float, np.ndarray]] = {}
         self.slopes: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
@@ -55,15 +48,6 @@ class _Differences:
         merit = self.problem.merit(evaluation)
         for i in range(len(evaluation)):
             self.values[evaluation.design[i].tobytes()] = (float(merit[i]), evaluation.constraints[i])
-        self._watch(merit)
-
-    def _watch(self, merit):
-        if np.min(merit) < self.best_merit:
-            self.best_merit = float(np.min(merit))
-            self.last_gain = self.problem.evaluations
-        elif self.patience is not None and self.problem.evaluations - self.last_gain >= self.patience:
-            self.last_gain = self.problem.evaluations
-            raise _Stalled
 
     def value(self, x):
         x = np.asarray(x, dtype=np.float64)
@@ -72,21 +56,13 @@ class _Differences:
             # trust-constr's barrier steps may touch a bound within rounding: evaluate inside
             inside = np.clip(x, self.problem.lower, self.problem.upper)
             evaluation = self.problem.evaluate(inside[None, :])
-            merit = self.problem.merit(evaluation)
-            self.values[key] = (float(merit[0]), evaluation.constraints[0])
-            self._watch(merit)
+            self.values[key] = (float(self.problem.merit(evaluation)[0]), evaluation.constraints[0])
         return self.values[key]
 
     def objective(self, x):
         return self.value(x)[0]
 
-    def best(self) -> np.ndarray:
-        """The evaluated point with the lowest merit (feasible first in constraint mode)."""
-        def rank(item):
-            merit, constraints = item[1]
-            return (bool(np.any(constraints > 0.0)), merit)
-        key = min(self.values.items(), key=rank)[0]
-        return np.frombuffer(key, dtype=np.float64).copy()
+
 
     def constraints(self, x):
         return self.value(x)[1]
@@ -113,12 +89,17 @@ class InteriorPoint(Optimiser):
 
     Parameters
     ----------
-    starts : int
-        Multistart: the initial point, then seeded uniform draws.
+    starts : int or None
+        Multistart: the initial point, then seeded uniform draws (null: until
+        the budget is spent).
     rel_step : list of float or None
         Relative forward-difference steps (see the module docstring).
     initial_radius : float
         Initial trust radius, in design units.
+    initial_barrier : float
+        Initial barrier parameter and tolerance. 0.01 (scipy's default is
+        0.1) lets the iterates approach the bounds, where the paper's optimum
+        lies (x2 = 0.0021).
     """
 
     local = True
@@ -127,38 +108,27 @@ class InteriorPoint(Optimiser):
         REL_STEP,
         Param("initial_radius", "-", "initial trust-region radius (design units)", 1.0,
               lower=0.0, lower_open=True),
-        Param("initial_barrier", "-", "initial barrier parameter of the interior-point method", 0.1,
+        Param("initial_barrier", "-", "initial barrier parameter of the interior-point method", 0.01,
               lower=0.0, lower_open=True),
-        Param("restarts", "-", "after convergence or a stall, start again from the best evaluated "
-              "point (while the budget lasts)", 0, kind="int", lower=0),
-        Param("patience", "-", "a run that has not improved for this many evaluations has "
-              "stalled (null: never)", None, kind="int", lower=1, optional=True),
     )
 
     def search(self, problem, x0, budget, rng):
-        diff = _Differences(problem, self.rel_step, self.patience)
+        diff = _Differences(problem, self.rel_step)
         constraints = []
         if problem.constrained:
             width = len(problem.constraint_names)
             constraints = [optimize.NonlinearConstraint(diff.constraints, -np.inf, np.zeros(width),
                                                         jac=lambda x: diff.gradient(x)[1])]
-        returned = x0
-        for _ in range(1 + self.restarts):
-            start = diff.best() if diff.values else x0
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore")
-                try:
-                    result = optimize.minimize(
-                    diff.objective, start, method="trust-constr", jac=lambda x: diff.gradient(x)[0],
-                    bounds=optimize.Bounds(problem.lower, problem.upper, keep_feasible=True),
-                    constraints=constraints,
-                    options={"maxiter": 10 * budget + 10, "initial_tr_radius": self.initial_radius,
-                             "initial_barrier_parameter": self.initial_barrier,
-                             "initial_barrier_tolerance": self.initial_barrier, "verbose": 0})
-                except _Stalled:
-                    continue
-            returned = np.clip(result.x, problem.lower, problem.upper)
-        return returned
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            result = optimize.minimize(
+                diff.objective, x0, method="trust-constr", jac=lambda x: diff.gradient(x)[0],
+                bounds=optimize.Bounds(problem.lower, problem.upper, keep_feasible=True),
+                constraints=constraints,
+                options={"maxiter": 10 * budget + 10, "initial_tr_radius": self.initial_radius,
+                         "initial_barrier_parameter": self.initial_barrier,
+                         "initial_barrier_tolerance": self.initial_barrier, "verbose": 0})
+        return np.clip(result.x, problem.lower, problem.upper)
 
 
 class SLSQP(Optimiser):
@@ -166,8 +136,8 @@ class SLSQP(Optimiser):
 
     Parameters
     ----------
-    starts : int
-        Multistart count.
+    starts : int or None
+        Multistart count (null: until the budget is spent).
     rel_step : list of float or None
         Relative forward-difference steps.
     """
@@ -196,8 +166,8 @@ class NelderMead(Optimiser):
 
     Parameters
     ----------
-    starts : int
-        Multistart count.
+    starts : int or None
+        Multistart count (null: until the budget is spent).
     simplex_size : float
         Initial simplex edge as a fraction of each variable's bound range.
     """

@@ -113,7 +113,8 @@ def test_published_settling_times(paper, references):
 VARIANTS = {
     "rk4 with drag": {"dynamics.integrator": "rk4", "dynamics.drag": 0.05},
     "zoh with drag": {"dynamics.drag": 0.05},
-    "unit-vector repulsion": {"controller.terms.inter_agent_repulsion.kind": "unit-vector-repulsion"},
+    "unit-vector repulsion": {
+        "controller.terms.inter_agent_repulsion.kind": "unit-vector-repulsion"},
     "surface-measured obstacle, p = 2": {"controller.terms.obstacle.measure": "surface",
                                          "controller.terms.obstacle.power": 2.0},
     "no acceleration limit": {"limits.max_acceleration": None},
@@ -160,6 +161,21 @@ def test_model_variants_agree(paper, name):
     model = replaced_models(paper)[name]
     a, b = both(model, paper.candidate_params(random_designs(paper, 8, seed=3)))
     assert_agree(a, b)
+
+
+@needs_numba
+@pytest.mark.parametrize("cap, hold", [(10.0, 5.0), (30.0, 5.0), (None, 1000.0)],
+                         ids=["cap 10 s", "cap 30 s", "hold never completes"])
+def test_hold_band_cap_and_partial_agree(cap, hold):
+    # a run cut short inside the band has a partial value frozen at the band entry
+    scenario = formation.load_scenario("paper-sensible", overrides={"time.horizon": 150.0,
+                                                                    "settling.hold": hold})
+    model = dataclasses.replace(scenario.model, settling_cap=cap)
+    designs = np.vstack([[ref["design"] for ref in scenario.references],
+                         random_designs(scenario, 8, seed=6)])
+    a, b = both(model, scenario.candidate_params(designs))
+    assert_agree(a, b)
+    assert np.all(np.isfinite(b.partial))
 
 
 @needs_numba

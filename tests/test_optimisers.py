@@ -78,3 +78,10 @@ def test_matlab_forward_difference_steps():
     h = np.diag(seen[1] - x)
     expected = np.array([1e-2, 1e-1, 1e-1, 1e-1, 1e-2, 1e-2]) * np.maximum(np.abs(x), 1.0)
     assert np.allclose(h, expected, rtol=1e-12)
+
+
+def test_local_method_restarts_until_the_budget_is_spent(capped):
+    problem = Problem(capped, budget=150)
+    result = optimise(problem, registry().get("optimisers", "slsqp")(), seed=0)
+    assert result.evaluations == 150
+    assert len(result.returned) >= 2, "SLSQP converges well before 150 evaluations"
