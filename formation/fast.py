@@ -86,6 +86,20 @@ except ImportError:  # pragma: no cover - exercised only without numba
 
 __all__ = ["supports", "unsupported", "run", "warmup", "available"]
 
+
+def _no_refcount_option() -> dict:
+    """``_nrt=False`` where numba knows it: helpers called every step, which never allocate,
+    then skip the reference counting of their array arguments (an atomic update per array
+    on entry and exit, the largest cost of a step otherwise)."""
+    try:
+        from numba.core.cpu import CPUTargetOptions
+    except ImportError:
+        return {}
+    return {"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}
+
+
+_NO_REFCOUNT = _no_refcount_option()
+
 # -- codes shared by the adapters and the kernels ------------------------------
 
 TERM_INVERSE_DISTANCE, TERM_UNIT_VECTOR, TERM_VELOCITY_CONSENSUS = 0, 1, 2
@@ -478,7 +492,7 @@ def _call_ufunc_loop(typingctx, address, call):
     return sig, codegen
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", **_NO_REFCOUNT)
 def _nan_min(a, b):
     """``np.minimum``: nan if either is nan."""
     if a != a or b != b:
@@ -486,7 +500,7 @@ def _nan_min(a, b):
     return a if a <= b else b
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", **_NO_REFCOUNT)
 def _nan_max(a, b):
     """``np.maximum``: nan if either is nan."""
     if a != a or b != b:
@@ -494,7 +508,7 @@ def _nan_max(a, b):
     return a if a >= b else b
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", **_NO_REFCOUNT)
 def _block_sum(a, start, n):
     """numpy's pairwise_sum for a block of ``n <= 128`` values (8 accumulators)."""
     if n < 8:
@@ -524,7 +538,7 @@ def _block_sum(a, start, n):
     return res
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", **_NO_REFCOUNT)
 def _pairwise_sum(a, start, n, stack, left):
     """numpy's pairwise summation of ``a[start:start + n]`` (``np.add.reduce`` of a contiguous run).
 
@@ -560,7 +574,7 @@ def _pairwise_sum(a, start, n, stack, left):
         cur_start, cur_n = right_start[top - 1], right_n[top - 1]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", **_NO_REFCOUNT)
 def _leader_state(t, ipar, fpar, points, units, arrive, rl, vl):
     dim = rl.shape[0]
     if ipar[I_LEADER] == LEADER_CONSTANT:
@@ -586,7 +600,7 @@ def _leader_state(t, ipar, fpar, points, units, arrive, rl, vl):
             rl[d] = points[leg, d] + vl[d] * elapsed
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", **_NO_REFCOUNT)
 def _context(t, r, rl, vl, ipar, fpar, points, units, arrive, centers, radii, od, odir, passed):
     """The leader and obstacle part of a StepContext; returns its scalars.
 
@@ -651,7 +665,7 @@ def _context(t, r, rl, vl, ipar, fpar, points, units, arrive, centers, radii, od
     return leader_distance, all_passed, closest, clearance
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", **_NO_REFCOUNT)
 def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, term_vec, gains, tune,
              ipar, fpar, acc, sat, strength, pow_work, pow_call):
     """Sum the terms with the gains of ``mode`` and limit: fills ``acc`` (A, D) and ``sat`` (A,).
@@ -806,7 +820,7 @@ def _control(b, mode, r, v, rl, vl, od, odir, radii, term_kind, term_par, term_v
         sat[i] = clipped
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", **_NO_REFCOUNT)
 def _propagate(r, v, a, ipar, fpar, rn, vn):
     """Dynamics step then speed limit; ``rn``/``vn`` may alias ``r``/``v``."""
     n_agents, dim = r.shape
@@ -846,7 +860,7 @@ def _propagate(r, v, a, ipar, fpar, rn, vn):
                     vn[i, d] = vn[i, d] / speed * limit
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@njit(cache=True, error_model="numpy", **_NO_REFCOUNT)
 def _velocity_error(v, vl, pair_buf, lag_buf, stack, left):
     """formation_velocity_error with numpy's summation order."""
     n_agents, dim = v.shape
@@ -1250,12 +1264,16 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
 
 
 def warmup() -> float:
-    """Compile (or load from numba's cache) both drivers on a tiny model; returns seconds taken."""
+    """Compile (or load from numba's cache) both drivers and find numpy's power loop.
+
+    Returns the seconds taken. Optional: the first :func:`run` does the same.
+    """
     import time
 
     if numba is None:
         return 0.0
     start = time.perf_counter()
+    power_loop()
     empty_f1, empty_i1 = np.zeros(0), np.zeros(0, dtype=np.int64)
     # two candidates, one agent, no terms, obstacles, checks or metrics, zero steps
     args = (np.zeros((2, 1, 2)), np.zeros((2, 1, 2)), np.zeros((2, 0, 1)), np.zeros((2, 0)),

@@ -9,11 +9,12 @@ every random number from the ``rng`` it is given, so the same seed gives the
 same run bit for bit. It never sees scenarios, terms or the engine: only the
 problem's bounds, initial point, evaluations and constraints.
 
-Local methods set ``local = True``; the driver then runs them from several
-points: the scenario's initial point first, then seeded uniform draws within
-the bounds. With ``starts: null`` (the default) it starts again whenever a run
-converges, until the budget is spent, so every method of a comparison uses
-the same budget; with ``starts: N`` the budget is shared equally by N runs.
+The driver runs a method from the scenario's initial point first and, when
+it stops before the budget is spent, starts it again from a seeded uniform
+draw within the bounds (a population method reseeds its population), so
+every method of a comparison spends the same budget. Local methods
+(``local = True``) also accept ``starts: N``, which shares the budget
+equally between exactly N runs.
 """
 
 from __future__ import annotations
@@ -93,7 +94,9 @@ def optimise(problem: Problem, optimiser: Optimiser, seed: int) -> OptimisationR
     if problem.budget is None:
         raise ValueError("an optimisation needs a budget (Problem(budget=N))")
     rng = np.random.default_rng(seed)
-    starts = getattr(optimiser, "starts", 1) if optimiser.local else 1
+    # a method that stops early starts again (a local one from a new point), so every method
+    # of a comparison spends the same budget; only an explicit `starts: N` limits the runs
+    starts = getattr(optimiser, "starts", None)
     begin = time.perf_counter()
     returned = []
     x0 = problem.x0
