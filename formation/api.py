@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from .engine import Outcome, Trace, run
-from .scenario import Scenario, load_scenario  # noqa: F401  (re-exported)
+from .scenario import Scenario
 
 
 @dataclass

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
-import numpy as np
 
 from formation.interfaces import Dynamics
 from formation.params import Param
