@@ -22,6 +22,8 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "optimize": ("formation.cli.optimize:optimize", "Tune a scenario's design vector."),
     "compare": ("formation.cli.compare:compare", "Run several optimisers on the same budget and seeds."),
     "reproduce": ("formation.cli.reproduce:reproduce", "The paper's study in one command."),
+    "analyze": ("formation.cli.analyze:analyze", "Linearised stability analysis of a design."),
+    "pareto": ("formation.cli.pareto:pareto", "Settling time against clearance: the Pareto front."),
 }
 """Command name -> (``module:function`` of the click command, short help)."""
 

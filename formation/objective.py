@@ -10,6 +10,9 @@ Example::
       cap: null                 # s: stop a candidate once its settling time reaches this
       constraints:              # extra margins, g = floor - metric (min) or metric - ceiling (max)
         - {metric: min_obstacle_distance, min: 3.0}
+      objectives: [settling_time, min_obstacle_distance]   # for `formation pareto`
+
+In penalty mode a run outside a constraint's bound scores the penalty too.
 """
 
 from __future__ import annotations
@@ -51,6 +54,7 @@ class ObjectiveSpec:
     penalty: float = 1e10
     cap: float | None = None
     constraints: tuple[Bound, ...] = field(default_factory=tuple)
+    objectives: tuple[str, ...] = ("settling_time", "min_obstacle_distance")
 
 
 def parse_objective(w: Where, tree, metric_names) -> ObjectiveSpec:
@@ -58,7 +62,7 @@ def parse_objective(w: Where, tree, metric_names) -> ObjectiveSpec:
     node = w.mapping(tree, "objective", "objective", required=False)
     if node is None:
         return ObjectiveSpec()
-    w.keys(node, "objective", [p.name for p in FIELDS] + ["constraints"])
+    w.keys(node, "objective", [p.name for p in FIELDS] + ["constraints", "objectives"])
     values = {p.name: w.field(node, p, "objective") for p in FIELDS}
     _known_metric(w, node, "metric", "objective.metric", values["metric"], metric_names)
     bounds = []
@@ -74,7 +78,16 @@ def parse_objective(w: Where, tree, metric_names) -> ObjectiveSpec:
         if low is None and high is None:
             raise w.error(items, i, path, "expected min or max (or both)")
         bounds.append(Bound(name, low, high))
-    return ObjectiveSpec(constraints=tuple(bounds), **values)
+    names = w.sequence(node, "objectives", "objective.objectives", required=False)
+    objectives = ObjectiveSpec.objectives
+    if names is not None:
+        for i, name in enumerate(names):
+            _known_metric(w, names, i, f"objective.objectives[{i}]", name, metric_names)
+        if len(set(names)) < 2:
+            raise w.error(node, "objectives", "objective.objectives",
+                          "expected at least two different metrics")
+        objectives = tuple(names)
+    return ObjectiveSpec(constraints=tuple(bounds), objectives=objectives, **values)
 
 
 def _known_metric(w, node, key, path, name, metric_names) -> None:

@@ -209,13 +209,15 @@ class Problem:
         result = simulate(self.scenario, design)
         elapsed = time.perf_counter() - start
         metrics = dict(result.metrics)
-        objective = self._objective(result)
-        constraints = self._constraints(result)
-        feasible = result.feasible & np.all(constraints <= 0.0, axis=1)
+        bounds = self._bound_columns(result)
+        within = np.all(bounds <= 0.0, axis=1)
+        objective = self._objective(result, within)
+        constraints = self._constraints(result, bounds)
+        feasible = result.feasible & within & np.all(constraints <= 0.0, axis=1)
         return Evaluation(result.design, objective, constraints, feasible, list(result.failure),
                           result.settled, metrics, np.full(len(design), elapsed / len(design)))
 
-    def _objective(self, result) -> np.ndarray:
+    def _objective(self, result, within: np.ndarray) -> np.ndarray:
         spec = self.spec
         name = spec.metric
         values = result.metrics[name].astype(np.float64)
@@ -223,11 +225,22 @@ class Problem:
             values = np.where(result.settled, values, result.partial)
         if self._sense.get(name) == "max":
             values = -values
-        if not self.constrained:
-            values = np.where(result.feasible, values, spec.penalty)
+        if not self.constrained:  # a failure, or a metric outside its bound, scores the penalty
+            values = np.where(result.feasible & within, values, spec.penalty)
         return values
 
-    def _constraints(self, result) -> np.ndarray:
+    def _bound_columns(self, result) -> np.ndarray:
+        """``g <= 0`` for each metric bound of the objective section, (B, m)."""
+        columns = []
+        for bound in self.spec.constraints:
+            values = np.nan_to_num(result.metrics[bound.metric], nan=-np.inf)
+            if bound.min is not None:
+                columns.append(np.nan_to_num(bound.min - values, posinf=1e10))
+            if bound.max is not None:
+                columns.append(np.nan_to_num(values - bound.max, neginf=-1e10, posinf=1e10))
+        return np.stack(columns, axis=1) if columns else np.zeros((len(result), 0))
+
+    def _constraints(self, result, bounds: np.ndarray) -> np.ndarray:
         if not self.constrained:
             return np.zeros((len(result), 0))
         columns = []
@@ -240,13 +253,7 @@ class Problem:
                 margin = np.where(fired, np.maximum(margin, 1e-9), margin)
             columns.append(np.nan_to_num(margin, nan=1.0, posinf=1.0, neginf=-1.0))
         columns.append(np.where(result.settled, -1.0, 1.0))
-        for bound in self.spec.constraints:
-            values = np.nan_to_num(result.metrics[bound.metric], nan=-np.inf)
-            if bound.min is not None:
-                columns.append(np.nan_to_num(bound.min - values, posinf=1e10))
-            if bound.max is not None:
-                columns.append(np.nan_to_num(values - bound.max, neginf=-1e10, posinf=1e10))
-        return np.stack(columns, axis=1)
+        return np.concatenate([np.stack(columns, axis=1), bounds], axis=1)
 
     def _reasons(self):
         return [c.reason for c in self.scenario.model.checks]

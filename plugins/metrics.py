@@ -214,3 +214,22 @@ class ControlEffort(Metric):
 
     def update(self, ctx, params, state, dt):
         state["value"] += np.sum(ctx.acceleration**2, axis=(1, 2)) * dt
+
+
+class FinalLeaderDistance(Metric):
+    """Largest agent-leader distance at the last observed step, in m.
+
+    The paper's settling error uses velocities only, so a design can "settle"
+    with the swarm far from its leader (a weak ring spring and a strong
+    obstacle push scatter it); a ceiling on this metric keeps such designs
+    out of a study.
+    """
+
+    result_name = "final_leader_distance"
+    unit = "m"
+
+    def init_state(self, batch):
+        return {"value": np.zeros(batch)}
+
+    def update(self, ctx, params, state, dt):
+        state["value"][:] = np.max(ctx.leader_distance, axis=1)
