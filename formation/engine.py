@@ -265,7 +265,8 @@ class _Run:
             if failed[local]:
                 self.failure[i] = self.model.checks[reason[local]].reason
         self.store_metrics(finished)
-        self.settled_value_mask(index, failed[finished])
+        # a failed run has no settling time, whatever its metric says
+        self.final_metrics[self.model.settling.result_name][index[failed[finished]]] = np.nan
 
     def store_metrics(self, mask: np.ndarray) -> None:
         index = self.alive[mask]
@@ -273,10 +274,12 @@ class _Run:
             self.final_metrics[metric.result_name][index] = metric.value(state)[mask]
         self.partial[index] = self.model.settling.partial(self.metric_states[0])[mask]
 
-    def settled_value_mask(self, index, failed) -> None:
-        """A failed run has no settling time, whatever its metric says."""
-        name = self.model.settling.result_name
-        self.final_metrics[name][index[failed]] = np.nan
+    def finish_at_horizon(self) -> None:
+        """Candidates still running at the horizon: unsettled, metrics as they stand."""
+        if len(self.alive):
+            self.steps[self.alive] = self.model.steps
+            self.store_metrics(np.ones(len(self.alive), dtype=bool))
+            self.final_metrics[self.model.settling.result_name][self.alive] = np.nan
 
     def compact(self, keep: np.ndarray) -> None:
         self.alive = self.alive[keep]
@@ -341,10 +344,7 @@ def run(model: Model, params: CandidateParams, record: bool = False,
             ctx = ctx.subset(keep)
         if len(state.alive) == 0:
             break
-    if len(state.alive):
-        state.steps[state.alive] = model.steps
-        state.store_metrics(np.ones(len(state.alive), dtype=bool))
-        state.final_metrics[model.settling.result_name][state.alive] = np.nan
+    state.finish_at_horizon()
     traces = _assemble(model, state.record, params.batch) if record else None
     return Outcome(state.final_metrics, state.settled, state.failure, state.steps, state.partial,
                    traces)
