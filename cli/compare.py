@@ -8,7 +8,7 @@ import click
 import numpy as np
 
 from formation.cli.common import echo_json, load, set_option
-from formation.cli.optimize import DEFAULT_SCENARIO, Progress, budget_option
+from formation.cli.optimize import DEFAULT_SCENARIO, Progress, budget_option, prefilter_option
 
 
 @click.command()
@@ -18,11 +18,12 @@ from formation.cli.optimize import DEFAULT_SCENARIO, Progress, budget_option
 @budget_option
 @click.option("--seeds", type=click.IntRange(min=1), default=3, show_default=True,
               help="Seeds 0 .. K-1, the same for every method.")
+@prefilter_option
 @set_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
               help="Write each run to DIR/METHOD/seed-S, plus DIR/compare.json and DIR/convergence.png.")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
-def compare(scenario, methods, budget, seeds, overrides, out, as_json):
+def compare(scenario, methods, budget, seeds, prefilter, overrides, out, as_json):
     """Run every method of --methods with the same budget on seeds 0 .. K-1 of SCENARIO.
 
     Prints best / median / worst objective, evaluations and wall time per
@@ -38,15 +39,17 @@ def compare(scenario, methods, budget, seeds, overrides, out, as_json):
     loaded = load(scenario, overrides)
     table, histories = [], {}
     for name in names:
-        runs = []
+        runs, rejected = [], []
         for seed in range(seeds):
             progress = Progress(budget, f"{name} seed {seed} ")
             run_dir = out / name / f"seed-{seed}" if out is not None else None
-            result, _ = run_study(loaded, name, {}, budget, seed, run_dir, listeners=[progress])
+            result, problem = run_study(loaded, name, {}, budget, seed, run_dir, listeners=[progress],
+                                        prefilter=prefilter)
             progress.close()
             runs.append(result)
+            rejected.append(problem.rejected)
         histories[name] = [r.history for r in runs]
-        table.append(_row(name, runs))
+        table.append({**_row(name, runs), "rejected": int(np.mean(rejected))})
     if out is not None:
         from formation.output import write_json
 

@@ -15,6 +15,10 @@ method_option = click.option("--method", default="interior-point", show_default=
                              help="Optimiser plug-in (see 'formation plugins').")
 budget_option = click.option("--budget", type=click.IntRange(min=1), default=300, show_default=True,
                              help="Largest number of evaluations (simulations).")
+prefilter_option = click.option("--prefilter", type=click.Choice(["none", "stability"]), default="none",
+                                show_default=True,
+                                help="stability: reject designs whose linearisation is unstable "
+                                     "before simulating them.")
 option_option = click.option("--option", "options", multiple=True, metavar="KEY=VALUE",
                              help="Optimiser option, value parsed as YAML "
                                   "(e.g. --option pop_size=50). Repeatable.")
@@ -63,11 +67,12 @@ class Progress:
 @budget_option
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
 @option_option
+@prefilter_option
 @set_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
               help="Run directory: evaluations.csv, best.yaml, result.json (resumed if present).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
-def optimize(scenario, method, budget, seed, options, overrides, out, as_json):
+def optimize(scenario, method, budget, seed, options, prefilter, overrides, out, as_json):
     """Tune the design vector of SCENARIO (default: the bundled paper scenario).
 
     Every optimiser stops at the same evaluation budget; every evaluation is
@@ -81,10 +86,12 @@ def optimize(scenario, method, budget, seed, options, overrides, out, as_json):
     loaded = load(scenario, overrides)
     progress = Progress(budget, f"{method} ")
     result, problem = run_study(loaded, method, parse_options(method, options), budget, seed, out,
-                                listeners=[progress])
+                                listeners=[progress], prefilter=prefilter)
     progress.close()
     before = simulate(loaded, None).row(0)
     summary = summarise(loaded, method, seed, result, before)
+    summary["prefilter"] = {"name": prefilter, "rejected": problem.rejected,
+                            "simulated": problem.evaluations - problem.rejected}
     if out is not None:
         from formation.output import write_json
 
@@ -128,6 +135,10 @@ def print_table(scenario, summary: dict) -> None:
                f"{_fmt(summary['best_objective'])} ({summary['method']}, seed {summary['seed']}, "
                f"{summary['evaluations']} evaluations, {summary['wall_time']:.1f} s, "
                f"{'feasible' if summary['feasible'] else 'NOT feasible'})")
+    pre = summary.get("prefilter", {})
+    if pre.get("name", "none") != "none":
+        click.echo(f"prefilter {pre['name']}: {pre['rejected']} designs rejected without simulating, "
+                   f"{pre['simulated']} simulated")
 
 
 def _fmt(value) -> str:

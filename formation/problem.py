@@ -103,6 +103,11 @@ class Problem:
         Evaluations already made (``tuple(x) -> row`` from a previous run):
         returned without simulating, so an interrupted deterministic run
         resumes where it stopped. They count towards the budget.
+    prefilter : object, optional
+        Anything with ``unstable(X) -> (B,) bool`` and ``reason`` (for example
+        :class:`formation.analysis.prefilter.StabilityPrefilter`): designs it
+        rejects are not simulated; they count as evaluations that failed
+        with its ``reason``, and ``rejected`` counts them.
     """
 
     scenario: Scenario
@@ -110,6 +115,7 @@ class Problem:
     spec: ObjectiveSpec | None = None
     listeners: list = field(default_factory=list)
     cache: dict = field(default_factory=dict)
+    prefilter: object = None
 
     def __post_init__(self):
         if self.spec is None:
@@ -120,6 +126,7 @@ class Problem:
         model = self.scenario.model
         self._sense = {m.result_name: m.sense for m in model.all_metrics}
         self.evaluations = 0
+        self.rejected = 0    # designs the prefilter kept from simulation
         self.best = Best()
         self.history: list[float] = []   # best objective after each evaluation
 
@@ -195,6 +202,12 @@ class Problem:
         keys = [tuple(row) for row in design]
         fresh = [i for i, k in enumerate(keys) if k not in self.cache]
         parts = {}
+        if fresh and self.prefilter is not None:
+            rejected = self.prefilter.unstable(design[fresh])
+            for i in np.asarray(fresh)[rejected]:
+                parts[int(i)] = self._rejected(design[int(i)])
+            self.rejected += int(np.sum(rejected))
+            fresh = [i for i, r in zip(fresh, rejected) if not r]
         if fresh:
             computed = self._simulate(design[fresh])
             for j, i in enumerate(fresh):
@@ -216,6 +229,14 @@ class Problem:
         feasible = result.feasible & within & np.all(constraints <= 0.0, axis=1)
         return Evaluation(result.design, objective, constraints, feasible, list(result.failure),
                           result.settled, metrics, np.full(len(design), elapsed / len(design)))
+
+    def _rejected(self, x: np.ndarray) -> Evaluation:
+        """The record of a design the prefilter rejected: failed, every constraint violated."""
+        names = [m.result_name for m in self.scenario.model.all_metrics]
+        width = len(self.constraint_names)
+        return Evaluation(x[None, :].copy(), np.array([self.spec.penalty]), np.ones((1, width)),
+                          np.array([False]), [self.prefilter.reason], np.array([False]),
+                          {name: np.array([np.nan]) for name in names}, np.zeros(1))
 
     def _objective(self, result, within: np.ndarray) -> np.ndarray:
         spec = self.spec

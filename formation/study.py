@@ -119,8 +119,23 @@ def _row(line, problem, metric_names) -> Evaluation:
                       np.array([float(rest[-1])]))
 
 
+PREFILTERS = ("none", "stability")
+
+
+def make_prefilter(name: str, scenario):
+    """The prefilter called ``name`` for ``scenario`` (``None`` for ``"none"``)."""
+    if name == "none":
+        return None
+    if name == "stability":
+        from .analysis.prefilter import StabilityPrefilter
+
+        return StabilityPrefilter(scenario)
+    raise StudyError(f"--prefilter: expected one of {', '.join(PREFILTERS)}, got {name!r}")
+
+
 def run_study(scenario, method: str, options: dict, budget: int, seed: int,
-              out: Path | None = None, listeners=()) -> tuple[OptimisationResult, Problem]:
+              out: Path | None = None, listeners=(), prefilter: str = "none",
+              ) -> tuple[OptimisationResult, Problem]:
     """Optimise ``scenario`` with the optimiser plug-in ``method``.
 
     Parameters
@@ -135,18 +150,21 @@ def run_study(scenario, method: str, options: dict, budget: int, seed: int,
         Run directory (created; resumed if it holds the same run).
     listeners : sequence of callable
         Extra problem listeners (progress display).
+    prefilter : {"none", "stability"}
+        Reject designs whose linearisation is unstable before simulating them.
 
     Returns
     -------
     OptimisationResult, Problem
     """
     optimiser = registry().get("optimisers", method)(**options)
-    problem = Problem(scenario, budget=budget, listeners=list(listeners))
+    problem = Problem(scenario, budget=budget, listeners=list(listeners),
+                      prefilter=make_prefilter(prefilter, scenario))
     metric_names = [m.result_name for m in scenario.model.all_metrics]
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
         identity = {"scenario": scenario.source, "method": method, "options": optimiser.get_params(),
-                    "budget": budget, "seed": seed}
+                    "budget": budget, "seed": seed, "prefilter": prefilter}
         _check_identity(out / "run.json", identity)
         write_json(out / "run.json", identity)
         write_text(out / "scenario.yaml", yaml.safe_dump(scenario.tree, sort_keys=False))

@@ -79,3 +79,24 @@ def test_best_prefers_feasible_points(paper):
     problem.evaluate([OBSTACLE_HIT, FMINCON])
     assert problem.best.feasible and round(problem.best.objective, 1) == 34.0
     assert problem.best.evaluation == 1
+
+
+class RejectObstacleless:
+    """A prefilter that rejects designs without obstacle repulsion (x5 == 0)."""
+
+    reason = "no obstacle gain"
+
+    def unstable(self, design):
+        return design[:, 4] == 0
+
+
+def test_prefilter_rejects_without_simulating(paper, monkeypatch):
+    problem = Problem(paper, budget=5, prefilter=RejectObstacleless())
+    calls = []
+    import formation.problem as module
+    real = module.simulate
+    monkeypatch.setattr(module, "simulate", lambda s, d, **k: calls.append(len(d)) or real(s, d, **k))
+    evaluation = problem.evaluate([FMINCON, OBSTACLE_HIT])
+    assert calls == [1] and problem.rejected == 1 and problem.evaluations == 2
+    assert evaluation.failure == [None, "no obstacle gain"]
+    assert evaluation.objective[1] == 1e10 and not evaluation.feasible[1]
