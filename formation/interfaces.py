@@ -233,6 +233,24 @@ class ControllerTerm(Component, ABC):
     def acceleration(self, ctx: StepContext, params: Params) -> np.ndarray:
         """Acceleration contribution in m/s^2, shape (B, A, D)."""
 
+    def jacobian(self, ctx: StepContext, params: Params) -> tuple[np.ndarray, np.ndarray] | None:
+        """Optional analytic derivative of :meth:`acceleration` (used by ``formation.analysis``).
+
+        The derivative of this term's contribution with respect to every
+        agent's position and velocity, the leader and the obstacles held
+        fixed: ``d_r[b, i, k, j, l] = d acceleration[b, i, k] / d positions[b, j, l]``
+        (1/s^2) and likewise ``d_v`` for velocities (1/s).
+
+        Returns
+        -------
+        (d_r, d_v) : tuple of ndarray, each shape (B, A, D, A, D), or None
+            ``None`` (the default) means "no analytic derivative here": the
+            analysis differentiates :meth:`acceleration` numerically instead.
+            A term may return ``None`` for a context it cannot differentiate
+            (a geometry it does not know) and arrays otherwise.
+        """
+        return None
+
 
 class GainSchedule(Component, ABC):
     """Chooses which gain mode is active for each candidate.

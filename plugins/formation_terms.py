@@ -94,3 +94,10 @@ class LeaderOffsetSpring(ControllerTerm):
                              f"{self._offsets.shape[1]}")
         error = ctx.leader_offset - self.slots(ctx.leader_velocity)
         return -column(params["gain"]) * error
+
+    def jacobian(self, ctx, params):
+        batch, agents, dim = ctx.positions.shape
+        d_r = np.zeros((batch, agents, dim, agents, dim))
+        idx = np.arange(agents)
+        d_r[:, idx, :, idx, :] = -params["gain"][None, :, None, None] * np.eye(dim)
+        return d_r, np.zeros_like(d_r)

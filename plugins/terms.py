@@ -16,6 +16,38 @@ from formation.interfaces import ControllerTerm, column
 from formation.params import Param
 
 
+def _assemble(diagonal=None, pairs=None, shape=None):
+    """A Jacobian ``(B, A, D, A, D)`` from per-agent blocks and pairwise blocks.
+
+    ``diagonal[b, i]`` (B, A, D, D) is the block d a_i / d x_i, ``pairs[b, i, j]``
+    (B, A, A, D, D) the block d a_i / d x_j (its own diagonal added too).
+    """
+    if pairs is not None:
+        out = np.ascontiguousarray(np.transpose(pairs, (0, 1, 3, 2, 4)))
+    else:
+        batch, agents, dim = shape
+        out = np.zeros((batch, agents, dim, agents, dim))
+    if diagonal is not None:
+        idx = np.arange(out.shape[1])
+        out[:, idx, :, idx, :] += np.transpose(diagonal, (1, 0, 2, 3))
+    return out
+
+
+def _identity_blocks(ctx, coefficient):
+    """Per-agent blocks ``coefficient * I``, shape (B, A, D, D), for a (B,) or (B, A) coefficient."""
+    batch, agents, dim = ctx.positions.shape
+    coefficient = np.broadcast_to(np.asarray(coefficient, dtype=np.float64).reshape(batch, -1),
+                                  (batch, agents))
+    return coefficient[:, :, None, None] * np.eye(dim)
+
+
+def _pair_jacobian(ctx, pair_blocks, gain):
+    """Jacobian of ``gain * sum_j phi(r_i - r_j)`` given ``d phi / d (r_i - r_j)`` (B, A, A, D, D)."""
+    pairs = -column(gain)[..., None, None] * pair_blocks
+    diagonal = column(gain)[..., None] * np.sum(pair_blocks, axis=2)
+    return _assemble(diagonal, pairs)
+
+
 class InverseDistanceRepulsion(ControllerTerm):
     """Inter-agent repulsion ``+gain * sum_j (r_i - r_j) / |r_i - r_j|^2``.
 
@@ -34,6 +66,14 @@ class InverseDistanceRepulsion(ControllerTerm):
         return column(params["gain"]) * push
 
 
+    def jacobian(self, ctx, params):
+        d = ctx.relative_positions
+        d2 = ctx.squared_distances[..., None, None]          # inf on the diagonal: blocks vanish
+        outer = d[..., :, None] * d[..., None, :]
+        blocks = np.eye(d.shape[-1]) / d2 - 2.0 * outer / d2**2
+        d_r = _pair_jacobian(ctx, blocks, params["gain"])
+        return d_r, np.zeros_like(d_r)
+
 class UnitVectorRepulsion(ControllerTerm):
     """Inter-agent repulsion ``+gain * sum_j unit(r_i - r_j)``: the paper's Eq. 3.
 
@@ -49,6 +89,14 @@ class UnitVectorRepulsion(ControllerTerm):
         push = np.sum(ctx.relative_positions / ctx.distances[..., None], axis=2)
         return column(params["gain"]) * push
 
+
+    def jacobian(self, ctx, params):
+        d = ctx.relative_positions
+        dist = ctx.distances[..., None, None]                # inf on the diagonal: blocks vanish
+        outer = d[..., :, None] * d[..., None, :]
+        blocks = np.eye(d.shape[-1]) / dist - outer / dist**3
+        d_r = _pair_jacobian(ctx, blocks, params["gain"])
+        return d_r, np.zeros_like(d_r)
 
 class VelocityConsensus(ControllerTerm):
     """Inter-agent velocity consensus ``-gain * sum_j (v_i - v_j)``.
@@ -66,6 +114,14 @@ class VelocityConsensus(ControllerTerm):
         spread = np.sum(v[:, :, None, :] - v[:, None, :, :], axis=2)
         return -column(params["gain"]) * spread
 
+
+    def jacobian(self, ctx, params):
+        batch, agents, dim = ctx.positions.shape
+        gain = params["gain"]
+        pairs = np.broadcast_to(column(gain)[..., None, None] * np.eye(dim),
+                                (batch, agents, agents, dim, dim))
+        d_v = _assemble(_identity_blocks(ctx, -agents * gain), pairs)
+        return np.zeros_like(d_v), d_v
 
 class LeaderRingSpring(ControllerTerm):
     """Spring towards a ring around the leader: ``-gain * unit(r_i - r_vl) (|r_i - r_vl| - ring_radius)``.
@@ -89,6 +145,15 @@ class LeaderRingSpring(ControllerTerm):
         return -column(params["gain"]) * pull
 
 
+    def jacobian(self, ctx, params):
+        offset = ctx.leader_offset
+        distance = ctx.leader_distance[..., None, None]
+        eye = np.eye(offset.shape[-1])
+        outer = offset[..., :, None] * offset[..., None, :] / distance**2
+        blocks = -column(params["gain"])[..., None] * (eye - self.ring_radius * (eye - outer) / distance)
+        d_r = _assemble(blocks, shape=offset.shape)
+        return d_r, np.zeros_like(d_r)
+
 class LeaderVelocityMatch(ControllerTerm):
     """Velocity match with the leader: ``-gain * (v_i - v_vl)``.
 
@@ -104,6 +169,10 @@ class LeaderVelocityMatch(ControllerTerm):
         mismatch = ctx.velocities - ctx.leader_velocity[:, None, :]
         return -column(params["gain"]) * mismatch
 
+
+    def jacobian(self, ctx, params):
+        d_v = _assemble(_identity_blocks(ctx, -params["gain"]), shape=ctx.positions.shape)
+        return np.zeros_like(d_v), d_v
 
 class ObstaclePowerRepulsion(ControllerTerm):
     """Obstacle repulsion ``+gain * sum_o unit(r_i - c_o) * (reach / d_io)^power``.
@@ -144,3 +213,31 @@ class ObstaclePowerRepulsion(ControllerTerm):
         strength = (reach / distance) ** self.power
         push = np.sum(ctx.obstacle_direction * strength[..., None], axis=1)
         return column(params["gain"]) * push
+
+    def jacobian(self, ctx, params):
+        """Analytic for point cores (circles in 2-D); ``None`` (numerical) for other geometries.
+
+        The direction's derivative ``(I - n n^T) / d`` holds when every agent
+        sees the same core point, which is checked; a 3-D cylinder, or a core
+        that is not a point, gets ``None``.
+        """
+        positions = ctx.positions
+        batch, agents, dim = positions.shape
+        direction, core_distance = ctx.obstacle_direction, ctx.obstacle_distance
+        if direction.shape[1] == 0:
+            zeros = np.zeros((batch, agents, dim, agents, dim))
+            return zeros, zeros.copy()
+        cores = positions[:, None] - core_distance[..., None] * direction       # (B, O, A, D)
+        scale = max(1.0, float(np.max(np.abs(positions))))
+        if dim != 2 or agents < 2 or not np.all(np.abs(cores - cores[:, :, :1]) <= 1e-9 * scale):
+            return None
+        distance = ctx.clearance if self.measure == "surface" else core_distance
+        reach = params["reach"][:, None, None]
+        strength = (reach / distance) ** self.power                               # (B, O, A)
+        eye = np.eye(dim)
+        outer = direction[..., :, None] * direction[..., None, :]
+        turn = (eye - outer) / core_distance[..., None, None]
+        fall = -self.power / distance[..., None, None] * outer
+        blocks = np.sum(strength[..., None, None] * (turn + fall), axis=1)        # (B, A, D, D)
+        d_r = _assemble(column(params["gain"])[..., None] * blocks, shape=positions.shape)
+        return d_r, np.zeros_like(d_r)

@@ -1,0 +1,40 @@
+"""Linearised stability analysis of a scenario's formation controller (python-control).
+
+- :mod:`~formation.analysis.closedloop`: the closed loop in the leader's frame,
+  evaluated with the scenario's own term objects (any plug-in works);
+- :mod:`~formation.analysis.equilibrium`: the formation at rest, its
+  uniqueness, the paper's closed-form radius;
+- :mod:`~formation.analysis.linearise`: the Jacobian (analytic where a term
+  provides one), ``ss`` and ``nlsys`` systems, poles, symmetry modes, margins;
+- :mod:`~formation.analysis.settling`: the linear prediction of the return to
+  formation after the obstacle, against the simulation;
+- :mod:`~formation.analysis.report`: :func:`analyse`, root locus, plots;
+- :mod:`~formation.analysis.prefilter`: :class:`StabilityPrefilter` for optimisers.
+
+python-control and scipy are imported only inside the functions that use them.
+"""
+
+from __future__ import annotations
+
+from .closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
+from .equilibrium import EquilibriumResult, equilibrium, ring_radius
+
+__all__ = ["AnalysisError", "ClosedLoop", "OperatingPoint", "operating_point", "EquilibriumResult",
+           "equilibrium", "ring_radius", "analyse", "root_locus", "StabilityPrefilter", "linearise"]
+
+
+def __getattr__(name):
+    if name in ("analyse", "root_locus", "Analysis", "plot_pole_map", "plot_root_locus",
+                "plot_settling"):
+        from . import report
+
+        return getattr(report, name)
+    if name == "StabilityPrefilter":
+        from .prefilter import StabilityPrefilter
+
+        return StabilityPrefilter
+    if name in ("linearise", "Linearisation", "nonlinear_system", "loop_margins"):
+        from . import linearise as module
+
+        return getattr(module, name)
+    raise AttributeError(f"module 'formation.analysis' has no attribute {name!r}")

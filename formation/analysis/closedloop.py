@@ -1,0 +1,420 @@
+"""The closed loop in the leader's frame, evaluated with the scenario's own term objects.
+
+Every quantity of the analysis (the equilibrium, the Jacobian, the nonlinear
+``nlsys``) comes from the terms of ``scenario.model`` called exactly as the
+engine calls them: a :class:`~formation.interfaces.StepContext` is built for a
+batch of states and each term's :meth:`acceleration` (or its optional
+:meth:`jacobian`) is summed. So any plug-in term is analysed without knowing
+what it is.
+
+The state is relative to the virtual leader: offsets ``rho = r - r_vl`` and
+velocity offsets ``w = v - v_vl`` of every agent. The leader is frozen at an
+*operating point* (its state at one time); with a constant-velocity leader and
+the obstacles dropped the relative dynamics are autonomous, so the analysis is
+exact. With an obstacle kept (``obstacle_distance``) the obstacle is frozen at
+its position relative to the leader at that moment: a frozen-time analysis.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import FormationError
+from ..interfaces import StepContext
+
+CBRT_EPS = float(np.finfo(float).eps) ** (1.0 / 3.0)
+"""Relative central-difference step: balances truncation (h^2) and rounding (eps / h)."""
+
+
+class AnalysisError(FormationError):
+    """The analysis cannot be done: no equilibrium, a bad option, an unusable scenario."""
+
+
+def mode_index(scenario, mode: str | None) -> int:
+    """Index of gain mode ``mode`` (default: ``avoidance`` if the schedule has it, else the first)."""
+    modes = tuple(scenario.modes)
+    if mode is None:
+        mode = "avoidance" if "avoidance" in modes else modes[0]
+    if mode not in modes:
+        raise AnalysisError(f"--mode: expected one of {', '.join(modes)} (the schedule's modes), "
+                            f"got {mode!r}")
+    return modes.index(mode)
+
+
+def leader_time_at_distance(model, distance: float) -> float:
+    """First time the leader comes within ``distance`` of the nearest obstacle core, s.
+
+    Raises
+    ------
+    AnalysisError
+        No obstacle, or the leader never comes that close within the horizon.
+    """
+    from scipy.optimize import brentq
+
+    if not model.obstacles:
+        raise AnalysisError("--obstacle-distance: the scenario has no obstacle")
+    if not np.isfinite(distance) or distance < 0:
+        raise AnalysisError(f"--obstacle-distance: expected a distance >= 0 m, got {distance:g}")
+
+    def gap(t: float) -> float:
+        r, _ = model.leader.state(float(t), 1)
+        return min(float(o.measure(np.asarray(r)[:, None, :])[0][0, 0]) for o in model.obstacles)
+
+    times = np.arange(model.steps + 1) * model.dt
+    values = []
+    for t in times:                       # scan until the leader is that close
+        values.append(gap(t))
+        if values[-1] <= distance:
+            break
+    values = np.array(values)
+    if values[-1] > distance:
+        raise AnalysisError(f"--obstacle-distance: the leader never comes within {distance:g} m "
+                            f"of an obstacle (closest {values.min():.4g} m)")
+    k = len(values) - 1
+    if k == 0:
+        raise AnalysisError(f"--obstacle-distance: the leader starts {values[0]:.4g} m from the "
+                            f"nearest obstacle, already within {distance:g} m; expected a distance "
+                            f"it reaches on its way (below {values[0]:.4g} m)")
+    return float(brentq(lambda t: gap(t) - distance, times[k - 1], times[k], xtol=1e-12))
+
+
+@dataclass
+class OperatingPoint:
+    """Where the leader is frozen and which gains and obstacles act.
+
+    Attributes
+    ----------
+    mode : int
+        Gain mode index.
+    mode_name : str
+    t : float
+        Time of the leader's state, s.
+    leader_position, leader_velocity : ndarray, shape (D,)
+    obstacles : list
+        The obstacles kept (empty: dropped).
+    obstacle_distance : float or None
+        The leader's distance to the nearest obstacle core when kept, m.
+    """
+
+    mode: int
+    mode_name: str
+    t: float
+    leader_position: np.ndarray
+    leader_velocity: np.ndarray
+    obstacles: list = field(default_factory=list)
+    obstacle_distance: float | None = None
+
+
+def operating_point(scenario, mode: str | None = None, obstacle_distance: float | None = None,
+                    t: float | None = None) -> OperatingPoint:
+    """The operating point of an analysis.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    mode : str, optional
+        Gain mode (default: ``avoidance`` if there is one).
+    obstacle_distance : float, optional
+        Keep the obstacles, frozen with the leader this far from the nearest
+        core (the first time it gets that close); ``None`` drops them.
+    t : float, optional
+        Time of the leader's state (default 0, or the time of
+        ``obstacle_distance``).
+    """
+    model = scenario.model
+    index = mode_index(scenario, mode)
+    obstacles: list = []
+    if obstacle_distance is not None:
+        obstacles = list(model.obstacles)
+        if t is None:
+            t = leader_time_at_distance(model, float(obstacle_distance))
+    t = 0.0 if t is None else float(t)
+    r, v = model.leader.state(t, 1)
+    return OperatingPoint(index, scenario.modes[index], t, np.array(r[0], dtype=np.float64),
+                          np.array(v[0], dtype=np.float64), obstacles,
+                          None if obstacle_distance is None else float(obstacle_distance))
+
+
+def _positive_length_params(term, params) -> list[float]:
+    """The term's positive scalar parameters in metres (static and tunable)."""
+    out = []
+    for p in term.params:
+        if p.unit != "m" or p.kind != "float" or p.role == "gain":
+            continue
+        value = getattr(term, p.name, None)
+        if p.name in params:
+            value = float(np.min(params[p.name]))
+        if isinstance(value, (int, float)) and np.isfinite(value) and value > 0:
+            out.append(float(value))
+    return out
+
+
+class ClosedLoop:
+    """The scenario's controller for a batch of designs at one operating point.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    design : array_like, shape (n,) or (B, n)
+        Raw design vectors.
+    point : OperatingPoint
+    """
+
+    def __init__(self, scenario, design, point: OperatingPoint):
+        self.scenario = scenario
+        self.model = scenario.model
+        self.design = scenario.design.as_batch(design)
+        self.params = scenario.candidate_params(self.design)
+        self.point = point
+        self.agents = scenario.agents
+        self.dim = self.model.initial_positions.shape[-1]
+        self.size = self.agents * self.dim
+        self.sources: dict[str, str] = {}
+        """How each term was differentiated last: ``analytic`` or ``numeric``."""
+        self._repeat: dict[int, object] = {}
+
+    @property
+    def batch(self) -> int:
+        return self.design.shape[0]
+
+    # -- contexts ----------------------------------------------------------------
+    def params_for(self, copies: int):
+        """CandidateParams with every design repeated ``copies`` times (design-major)."""
+        if copies not in self._repeat:
+            index = np.repeat(np.arange(self.batch), copies)
+            self._repeat[copies] = self.params.subset(index)
+        return self._repeat[copies]
+
+    def context(self, rho: np.ndarray, w: np.ndarray, obstacles: list | None = None,
+                leader_position=None, leader_velocity=None, mode=None, t=None) -> StepContext:
+        """A StepContext for relative states ``rho``, ``w`` of shape (N, A, D).
+
+        The leader is the operating point's unless ``leader_position`` /
+        ``leader_velocity`` (N, D) are given; obstacles are the operating
+        point's unless given.
+        """
+        point = self.point
+        n = rho.shape[0]
+        lr = np.broadcast_to(point.leader_position if leader_position is None else leader_position,
+                             (n, self.dim))
+        lv = np.broadcast_to(point.leader_velocity if leader_velocity is None else leader_velocity,
+                             (n, self.dim))
+        positions = lr[:, None, :] + rho
+        velocities = lv[:, None, :] + w
+        obstacles = point.obstacles if obstacles is None else obstacles
+        if obstacles:
+            measured = [o.measure(positions) for o in obstacles]
+            distance = np.stack([m[0] for m in measured], axis=1)
+            direction = np.stack([m[1] for m in measured], axis=1)
+            lead = np.min(np.stack([o.measure(np.ascontiguousarray(lr)[:, None, :])[0][:, 0]
+                                    for o in obstacles]), axis=0)
+            passed = np.all(np.stack([o.passed(np.ascontiguousarray(lr), np.ascontiguousarray(lv))
+                                      for o in obstacles]), axis=0)
+        else:
+            distance = np.zeros((n, 0, self.agents))
+            direction = np.zeros((n, 0, self.agents, self.dim))
+            lead = np.full(n, np.inf)
+            passed = np.ones(n, dtype=bool)
+        radii = np.array([o.radius for o in obstacles], dtype=np.float64)
+        t = point.t if t is None else t
+        step = int(round(t / self.model.dt))
+        ctx = StepContext(step, t, positions, velocities, np.ascontiguousarray(lr),
+                          np.ascontiguousarray(lv), distance, direction, radii, lead, passed)
+        ctx.mode = np.full(n, point.mode, dtype=np.int64) if mode is None else np.asarray(mode)
+        return ctx
+
+    def term_params(self, params, term_id: str, mode: np.ndarray) -> dict:
+        """A term's tunables and its gains of ``mode`` (N,), as the engine passes them."""
+        out = dict(params.for_component(f"terms.{term_id}"))
+        rows = np.arange(len(mode))
+        for gain, table in params.gains.get(term_id, {}).items():
+            out[gain] = table[rows, mode]
+        return out
+
+    # -- accelerations -----------------------------------------------------------
+    def term_accelerations(self, ctx: StepContext, params=None) -> dict[str, np.ndarray]:
+        """Each term's contribution (N, A, D) at ``ctx``; ``params`` defaults to one row per design."""
+        params = self.params_for(ctx.batch // self.batch) if params is None else params
+        return {term_id: term.acceleration(ctx, self.term_params(params, term_id, ctx.mode))
+                for term_id, term in self.model.terms.items()}
+
+    def acceleration(self, rho: np.ndarray, w: np.ndarray, limited: bool = False,
+                     obstacles: list | None = None) -> np.ndarray:
+        """Summed command for states (B, K, A, D) (K states per design), same shape.
+
+        ``limited`` applies the scenario's limits (the command the agents get).
+        """
+        shape = rho.shape
+        flat_r = rho.reshape(-1, self.agents, self.dim)
+        flat_w = w.reshape(-1, self.agents, self.dim)
+        ctx = self.context(flat_r, flat_w, obstacles=obstacles)
+        total = sum(self.term_accelerations(ctx).values())
+        if not isinstance(total, np.ndarray):
+            total = np.zeros_like(flat_r)
+        if limited:
+            total, _ = self.model.limits.limit(total, ctx.velocities)
+        return total.reshape(shape)
+
+    # -- Jacobians ---------------------------------------------------------------
+    def jacobian(self, rho: np.ndarray, w: np.ndarray | None = None,
+                 numeric: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """d command / d rho and d command / d w at one state per design, each (B, A*D, A*D).
+
+        Each term's analytic :meth:`~formation.interfaces.ControllerTerm.jacobian`
+        is used where it returns arrays, central differences otherwise.
+        ``numeric=True`` differentiates every term numerically, ``False``
+        insists on analytic derivatives (``AnalysisError`` if one is missing).
+        The limits are not included (see :meth:`limit_jacobian`).
+        """
+        w = np.zeros_like(rho) if w is None else w
+        ctx = self.context(rho, w)
+        params = self.params_for(1)
+        d_r = np.zeros((self.batch, self.size, self.size))
+        d_v = np.zeros_like(d_r)
+        for term_id, term in self.model.terms.items():
+            result = None
+            if numeric is not True:
+                result = term.jacobian(ctx, self.term_params(params, term_id, ctx.mode))
+            if result is None:
+                if numeric is False:
+                    raise AnalysisError(f"term {term_id!r} ({term.display_name()}) has no analytic "
+                                        f"jacobian here")
+                result = self.numeric_term_jacobian(term_id, rho, w)
+                self.sources[term_id] = "numeric"
+            else:
+                self.sources[term_id] = "analytic"
+            jr, jv = (np.asarray(a, dtype=np.float64).reshape(self.batch, self.size, self.size)
+                      for a in result)
+            d_r += jr
+            d_v += jv
+        return d_r, d_v
+
+    def length_scale(self, term_id: str, rho: np.ndarray) -> np.ndarray:
+        """The shortest length a term is sensitive to at ``rho`` (B, A, D), per design (B,), m.
+
+        The smallest of the agents' spacing, their distances from the leader,
+        their clearance to the kept obstacles and the term's own positive
+        parameters in metres; 1 m if none is finite.
+        """
+        term = self.model.terms[term_id]
+        ctx = self.context(rho, np.zeros_like(rho))
+        params = self.term_params(self.params_for(1), term_id, ctx.mode)
+        candidates = [np.min(ctx.distances.reshape(self.batch, -1), axis=1)]
+        lead = ctx.leader_distance.reshape(self.batch, -1)
+        candidates.append(np.min(np.where(lead > 0, lead, np.inf), axis=1))
+        if ctx.obstacle_distance.shape[1]:
+            clear = np.abs(ctx.clearance).reshape(self.batch, -1)
+            candidates.append(np.min(np.where(clear > 0, clear, np.inf), axis=1))
+        for value in _positive_length_params(term, params):
+            candidates.append(np.full(self.batch, value))
+        scale = np.min(np.stack(candidates), axis=0)
+        return np.where(np.isfinite(scale) & (scale > 0), scale, 1.0)
+
+    def numeric_term_jacobian(self, term_id: str, rho: np.ndarray,
+                              w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Central differences of one term, each (B, A*D, A*D).
+
+        Position step ``eps^(1/3)`` times the term's length scale
+        (:meth:`length_scale`); velocity step ``eps^(1/3)`` times the
+        largest speed in play (at least 1 m/s).
+        """
+        term = self.model.terms[term_id]
+        n, b = self.size, self.batch
+        h_r = CBRT_EPS * self.length_scale(term_id, rho)                      # (B,)
+        speed = np.max(np.abs(np.concatenate(
+            [w.reshape(b, -1), np.broadcast_to(self.point.leader_velocity, (b, self.dim))], axis=1)),
+            axis=1)
+        h_v = CBRT_EPS * np.maximum(speed, 1.0)
+        eye = np.eye(n).reshape(n, self.agents, self.dim)
+        out = []
+        for which, h in (("r", h_r), ("v", h_v)):
+            step = h[:, None, None, None] * eye[None]                        # (B, n, A, D)
+            base_r = np.repeat(rho[:, None], 2 * n, axis=1)
+            base_w = np.repeat(w[:, None], 2 * n, axis=1)
+            target = base_r if which == "r" else base_w
+            target[:, :n] += step
+            target[:, n:] -= step
+            ctx = self.context(base_r.reshape(-1, self.agents, self.dim),
+                               base_w.reshape(-1, self.agents, self.dim))
+            params = self.params_for(2 * n)
+            acc = term.acceleration(ctx, self.term_params(params, term_id, ctx.mode))
+            acc = acc.reshape(b, 2 * n, n)
+            out.append(np.transpose((acc[:, :n] - acc[:, n:]) / (2.0 * h[:, None, None]), (0, 2, 1)))
+        return out[0], out[1]
+
+    def limit_jacobian(self, rho: np.ndarray, w: np.ndarray | None = None) -> np.ndarray:
+        """d limited command / d command at the state's command, (B, A*D, A*D) (identity inside the limit)."""
+        w = np.zeros_like(rho) if w is None else w
+        n, b = self.size, self.batch
+        ctx = self.context(rho, w)
+        u = sum(self.term_accelerations(ctx).values())
+        u = np.zeros_like(rho) if not isinstance(u, np.ndarray) else u
+        scale = max(1.0, float(np.max(np.abs(u))))
+        h = CBRT_EPS * scale
+        eye = np.eye(n).reshape(n, self.agents, self.dim)
+        plus = u[:, None] + h * eye[None]
+        minus = u[:, None] - h * eye[None]
+        vel = np.repeat(ctx.velocities[:, None], n, axis=1).reshape(-1, self.agents, self.dim)
+        up, _ = self.model.limits.limit(plus.reshape(-1, self.agents, self.dim), vel)
+        down, _ = self.model.limits.limit(minus.reshape(-1, self.agents, self.dim), vel)
+        diff = (up - down).reshape(b, n, n) / (2.0 * h)
+        return np.transpose(diff, (0, 2, 1))
+
+    def dynamics_jacobian(self, rho: np.ndarray, w: np.ndarray | None = None) -> tuple:
+        """One step of the scenario's dynamics differentiated at zero command.
+
+        Returns ``(Phi_x, Phi_u)`` of shapes (B, 2n, 2n) and (B, 2n, n) for the
+        relative state ``(rho, w)`` (the leader's own motion cancels).
+        """
+        w = np.zeros_like(rho) if w is None else w
+        n, b, dt = self.size, self.batch, self.model.dt
+        lr, lv = self.point.leader_position, self.point.leader_velocity
+        r0 = lr + rho
+        v0 = lv + w
+        u0 = np.zeros_like(rho)
+        h = CBRT_EPS * max(1.0, float(np.max(np.abs(r0))), float(np.max(np.abs(v0))))
+        eye = np.eye(n).reshape(n, self.agents, self.dim)
+        columns = []
+        for which in range(3):
+            plus = [np.repeat(a[:, None], n, axis=1) for a in (r0, v0, u0)]
+            minus = [a.copy() for a in plus]
+            plus[which] = plus[which] + h * eye[None]
+            minus[which] = minus[which] - h * eye[None]
+            flat = [[a.reshape(-1, self.agents, self.dim) for a in group] for group in (plus, minus)]
+            (rp, vp), (rm, vm) = (self.model.dynamics.step(*group, dt) for group in flat)
+            dr = (rp - rm).reshape(b, n, n) / (2 * h)
+            dv = (vp - vm).reshape(b, n, n) / (2 * h)
+            columns.append(np.transpose(np.concatenate([dr, dv], axis=2), (0, 2, 1)))
+        return np.concatenate(columns[:2], axis=2), columns[2]
+
+    # -- state vectors -----------------------------------------------------------
+    def pack(self, rho: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """State vectors ``[rho (A*D), w (A*D)]`` for (..., A, D) arrays."""
+        lead = rho.shape[:-2]
+        return np.concatenate([rho.reshape(*lead, self.size), w.reshape(*lead, self.size)], axis=-1)
+
+    def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        lead = x.shape[:-1]
+        return (x[..., :self.size].reshape(*lead, self.agents, self.dim),
+                x[..., self.size:].reshape(*lead, self.agents, self.dim))
+
+    def state_names(self) -> list[str]:
+        axes = "xyz"[:self.dim]
+        names = [f"rho{i + 1}_{a}" for i in range(self.agents) for a in axes]
+        return names + [f"w{i + 1}_{a}" for i in range(self.agents) for a in axes]
+
+    def input_names(self) -> list[str]:
+        axes = "xyz"[:self.dim]
+        return [f"u{i + 1}_{a}" for i in range(self.agents) for a in axes]
+
+
+def initial_offsets(scenario) -> np.ndarray:
+    """The scenario's initial positions relative to the leader at t = 0, (A, D)."""
+    model = scenario.model
+    r, _ = model.leader.state(0.0, 1)
+    positions = np.asarray(model.initial_positions, dtype=np.float64)
+    if positions.ndim == 3:
+        positions = positions[0]
+    return positions - np.asarray(r[0])

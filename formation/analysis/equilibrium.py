@@ -1,0 +1,391 @@
+"""The formation equilibrium in the leader's frame.
+
+Relative positions ``rho`` (agents minus leader) at which, with zero relative
+velocity, every agent's summed command is zero. Found with
+:func:`scipy.optimize.least_squares` (the residual's Jacobian from the terms'
+analytic derivatives where they have them) from the scenario's initial
+formation, then from several other starts to say whether the equilibrium is
+unique up to the formation's symmetries.
+
+Closed form for the paper's model (1/r repulsion ``k_ria``, ring spring
+``k_rvl`` with rest radius ``d0``): for ``A`` agents evenly on a circle of
+radius ``R`` round the leader, the repulsion on agent ``i`` from agent ``j``
+at angle ``phi`` apart is ``(r_i - r_j) / |r_i - r_j|^2`` with
+``|r_i - r_j|^2 = 2 R^2 (1 - cos phi)`` and radial component
+``(r_i - r_j) . e_i = R (1 - cos phi)``: every pair pushes radially by
+exactly ``1 / (2R)``, and the tangential parts cancel. So the push is
+``k_ria (A - 1) / (2R)`` outwards (for the square: ``k_ria * 3 / (2R)``;
+the adjacent pair contributes ``2 * 1/(2R)``, the opposite agent at ``2R``
+gives ``2R / (2R)^2 = 1/(2R)``), and the balance with the spring
+``k_rvl (R - d0)`` is ``R^2 - d0 R - (A - 1) k_ria / (2 k_rvl) = 0``::
+
+    R = (d0 + sqrt(d0^2 + 2 (A - 1) k_ria / k_rvl)) / 2
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .closedloop import AnalysisError, ClosedLoop, initial_offsets
+
+
+BOUND = 1e4
+"""An equilibrium lies within this many times the start's size of the leader."""
+
+
+def ring_radius(k_ria: float, k_rvl: float, d0: float, agents: int) -> float:
+    """Closed-form radius of the regular-polygon equilibrium of the paper's model, m.
+
+    Parameters
+    ----------
+    k_ria : float
+        1/r repulsion gain, m^2/s^2.
+    k_rvl : float
+        Ring-spring stiffness, 1/s^2 (> 0).
+    d0 : float
+        Ring rest radius, m.
+    agents : int
+    """
+    return 0.5 * (d0 + np.sqrt(d0**2 + 2.0 * (agents - 1) * k_ria / k_rvl))
+
+
+# -- symmetries -----------------------------------------------------------------
+
+def symmetry_generators(offsets: np.ndarray) -> list[tuple[str, np.ndarray]]:
+    """Candidate continuous symmetries at ``offsets`` (A, D): rotations about the leader, translations.
+
+    Each is ``(name, g)`` with ``g`` the unit tangent (A*D,) of the motion.
+    """
+    agents, dim = offsets.shape
+    out = []
+    axes = "xyz"
+    for p, q in itertools.combinations(range(dim), 2):
+        tangent = np.zeros_like(offsets)
+        tangent[:, p] = -offsets[:, q]
+        tangent[:, q] = offsets[:, p]
+        norm = np.linalg.norm(tangent)
+        if norm > 1e-12 * max(1.0, np.linalg.norm(offsets)):
+            out.append((f"rotation {axes[p]}{axes[q]}", tangent.ravel() / norm))
+    for k in range(dim):
+        tangent = np.zeros_like(offsets)
+        tangent[:, k] = 1.0
+        out.append((f"translation {axes[k]}", tangent.ravel() / np.sqrt(agents)))
+    return out
+
+
+def symmetries(offsets: np.ndarray, stiffness: np.ndarray, tol: float = 1e-7):
+    """The generators along which the position stiffness vanishes.
+
+    Parameters
+    ----------
+    offsets : ndarray, shape (A, D)
+    stiffness : ndarray, shape (A*D, A*D)
+        d command / d rho at the equilibrium.
+    tol : float
+        Relative to the stiffness's largest entry.
+
+    Returns
+    -------
+    names : list of str
+    basis : ndarray, shape (A*D, m)
+        Orthonormal basis of their span.
+    """
+    scale = max(1e-300, float(np.max(np.abs(stiffness))))
+    names, vectors = [], []
+    for name, g in symmetry_generators(offsets):
+        if np.linalg.norm(stiffness @ g) <= tol * scale:
+            names.append(name)
+            vectors.append(g)
+    if not vectors:
+        return [], np.zeros((offsets.size, 0))
+    q, r = np.linalg.qr(np.array(vectors).T)
+    keep = np.abs(np.diag(r)) > 1e-9
+    return [n for n, k in zip(names, keep) if k], q[:, keep]
+
+
+def shape_signature(offsets: np.ndarray) -> np.ndarray:
+    """Sorted leader distances then sorted pair distances: equal for congruent formations."""
+    lead = np.sort(np.linalg.norm(offsets, axis=1))
+    i, j = np.triu_indices(len(offsets), k=1)
+    pairs = np.sort(np.linalg.norm(offsets[i] - offsets[j], axis=1))
+    return np.concatenate([lead, pairs])
+
+
+def align(reference: np.ndarray, target: np.ndarray, reflections: bool = True):
+    """Rotate (and relabel) ``reference`` (A, D) to best match ``target`` (A, D).
+
+    Tries every relabelling for up to 7 agents (Kabsch for the rotation about
+    the leader), else keeps the labels. Returns candidates sorted by their
+    distance to ``target``: a list of ``(distance, aligned (A, D))``.
+    """
+    agents, dim = reference.shape
+    perms = itertools.permutations(range(agents)) if agents <= 7 else [tuple(range(agents))]
+    out = []
+    for perm in perms:
+        ref = reference[list(perm)]
+        u, _, vt = np.linalg.svd(ref.T @ target)
+        for flip in ((1.0, -1.0) if reflections else (1.0,)):
+            d = np.ones(dim)
+            d[-1] = np.sign(np.linalg.det(u @ vt)) * flip
+            rot = u @ np.diag(d) @ vt
+            aligned = ref @ rot
+            out.append((float(np.linalg.norm(aligned - target)), aligned))
+    out.sort(key=lambda item: item[0])
+    return out
+
+
+# -- solving --------------------------------------------------------------------
+
+@dataclass
+class EquilibriumResult:
+    """An equilibrium of one design.
+
+    Attributes
+    ----------
+    offsets : ndarray, shape (A, D)
+        Agents' positions relative to the leader, m.
+    residual : float
+        Largest agent command left, m/s^2.
+    scale : float
+        Largest single term's command there, m/s^2 (what the residual is small against).
+    symmetry_names : list of str
+        Continuous symmetries of the equilibrium (``rotation xy``...).
+    others : list of dict
+        Distinct equilibria reached from other starts: ``offsets``, ``starts``
+        (how many starts reached it), ``signature``, ``verdict`` (of its
+        linearisation: ``stable``, ``marginal``, ``unstable``).
+    starts : int
+        Starts tried.
+    reached : int
+        Starts that converged to the primary equilibrium (up to symmetry and relabelling).
+    failed : int
+        Starts that did not converge.
+    verdict : str
+        The primary equilibrium's linear stability.
+    """
+
+    offsets: np.ndarray
+    residual: float
+    scale: float
+    symmetry_names: list = field(default_factory=list)
+    others: list = field(default_factory=list)
+    starts: int = 1
+    reached: int = 1
+    failed: int = 0
+    verdict: str = ""
+
+    @property
+    def unique_stable(self) -> bool:
+        """No other *stable* equilibrium was found (the others, if any, are saddles)."""
+        return not any(o["verdict"] == "stable" for o in self.others)
+
+    @property
+    def radius(self) -> np.ndarray:
+        """Each agent's distance from the leader, m."""
+        return np.linalg.norm(self.offsets, axis=1)
+
+    @property
+    def unique(self) -> bool:
+        """No other equilibrium was found from the starts tried."""
+        return not self.others
+
+
+def _residual_scale(loop: ClosedLoop, rho: np.ndarray) -> float:
+    ctx = loop.context(rho[None], np.zeros_like(rho)[None])
+    terms = loop.term_accelerations(ctx)
+    return max([float(np.max(np.linalg.norm(a, axis=-1))) for a in terms.values()] + [0.0])
+
+
+def solve(loop: ClosedLoop, start: np.ndarray, design: int = 0, tol: float = 1e-9):
+    """Polish one start (A, D) to an equilibrium of design ``design``.
+
+    Returns ``(offsets, residual, scale, converged)``.
+    """
+    from scipy.optimize import least_squares
+
+    single = loop if loop.batch == 1 else ClosedLoop(loop.scenario, loop.design[design], loop.point)
+    shape = start.shape
+    zero_w = np.zeros((1, 1) + shape)
+
+    def fun(x):
+        acc = single.acceleration(x.reshape((1, 1) + shape), zero_w)
+        return acc.ravel()
+
+    def jac(x):
+        return single.jacobian(x.reshape((1,) + shape))[0][0]
+
+    x0 = np.asarray(start, dtype=np.float64).ravel()
+    if not np.all(np.isfinite(fun(x0))):
+        return start, np.inf, np.nan, False
+    with np.errstate(all="ignore"):
+        try:
+            sol = least_squares(fun, x0, jac=jac, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15,
+                                max_nfev=400)
+            x = sol.x
+        except (ValueError, np.linalg.LinAlgError):
+            return start, np.inf, np.nan, False
+        for _ in range(3):           # Gauss-Newton polish (minimum-norm steps: symmetric directions)
+            f = fun(x)
+            if not np.all(np.isfinite(f)):
+                break
+            step = np.linalg.lstsq(jac(x), -f, rcond=1e-12)[0]
+            if np.linalg.norm(fun(x + step)) < np.linalg.norm(f):
+                x = x + step
+    offsets = x.reshape(shape)
+    f = fun(x).reshape(shape)
+    residual = float(np.max(np.linalg.norm(f, axis=-1))) if np.all(np.isfinite(f)) else np.inf
+    scale = _residual_scale(single, offsets)
+    # small against the terms' commands both there and at the start (a formation that spreads
+    # out without bound has vanishing commands but is no equilibrium), and not run off
+    floor = max(scale, _residual_scale(single, np.asarray(start, dtype=np.float64)), 1e-12)
+    size = max(float(np.max(np.abs(start))), 1.0)
+    converged = bool(np.isfinite(residual) and residual <= tol * floor
+                     and float(np.max(np.abs(offsets))) <= BOUND * size)
+    return offsets, residual, scale, converged
+
+
+def _starts(base: np.ndarray, count: int, seed: int) -> list[np.ndarray]:
+    """The initial formation, rotated, scaled and perturbed copies (count in all)."""
+    rng = np.random.default_rng(seed)
+    size = max(float(np.sqrt(np.mean(np.sum(base**2, axis=1)))), 1.0)
+    dim = base.shape[1]
+    out = [base.copy()]
+    factors = [0.5, 2.0, 4.0]
+    k = 0
+    while len(out) < count:
+        kind = k % 4
+        if kind < 3:
+            angle = rng.uniform(0, 2 * np.pi)
+            rot = np.eye(dim)
+            rot[:2, :2] = [[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]]
+            shaped = factors[kind] * base @ rot.T
+            out.append(shaped + rng.normal(0.0, 0.2 * size, base.shape))
+        else:
+            out.append(rng.uniform(-2 * size, 2 * size, base.shape))
+        k += 1
+    return out[:count]
+
+
+def relax(loop: ClosedLoop, start: np.ndarray, design: int = 0, duration: float = 200.0) -> np.ndarray:
+    """Let ``start`` (A, D) flow along the command, ``d rho / dt = command(rho, w = 0) * 1 s``.
+
+    For a controller whose position terms derive from a potential (the
+    paper's) the flow runs downhill, so it ends near a stable formation
+    rather than at a saddle that a root finder may converge to from a
+    symmetric start. Returns the end point (not polished).
+    """
+    from scipy.integrate import solve_ivp
+
+    single = loop if loop.batch == 1 else ClosedLoop(loop.scenario, loop.design[design], loop.point)
+    shape = start.shape
+    zero_w = np.zeros((1, 1) + shape)
+
+    def flow(t, x):
+        return single.acceleration(x.reshape((1, 1) + shape), zero_w).ravel()
+
+    rng = np.random.default_rng(1)
+    size = max(float(np.max(np.abs(start))), 1.0)
+    x0 = start.ravel() + rng.normal(0.0, 1e-3 * size, start.size)   # off any symmetric saddle
+    with np.errstate(all="ignore"):
+        sol = solve_ivp(flow, (0.0, duration), x0, method="LSODA", rtol=1e-6, atol=1e-9 * size)
+    end = sol.y[:, -1].reshape(shape)
+    return end if np.all(np.isfinite(end)) else start
+
+
+def equilibrium(loop: ClosedLoop, design: int = 0, start: np.ndarray | None = None, starts: int = 8,
+                seed: int = 0, tol: float = 1e-9) -> EquilibriumResult:
+    """The equilibrium of design ``design`` of ``loop``, and a check of its uniqueness.
+
+    The starts, in order: the scenario's initial formation (relative to the
+    leader) solved directly; the same formation relaxed along the command
+    (:func:`relax`) then solved; rotated, scaled and perturbed copies and
+    random formations. Every converged start is linearised; the *primary*
+    equilibrium is the first stable one in start order (the first converged
+    one if none is stable). Distinct equilibria are compared up to rotation,
+    reflection and relabelling (:func:`shape_signature`).
+
+    Parameters
+    ----------
+    loop : ClosedLoop
+    design : int
+        Which design of the loop's batch.
+    start : ndarray (A, D), optional
+        Where to start; default the scenario's initial formation.
+    starts : int
+        Starts in all (at least 1: the direct solve; 2 adds the relaxation).
+    seed : int
+    tol : float
+        Converged when the largest agent command left is below ``tol`` times
+        the largest single term's command.
+
+    Raises
+    ------
+    AnalysisError
+        None of the starts converged.
+    """
+    from .linearise import linearise
+
+    base = initial_offsets(loop.scenario) if start is None else np.asarray(start, dtype=np.float64)
+    single = loop if loop.batch == 1 else ClosedLoop(loop.scenario, loop.design[design], loop.point)
+    starts = max(1, int(starts))
+    initial = [base]
+    if starts >= 2:
+        initial.append(relax(single, base))
+    if starts >= 3:
+        initial += _starts(base, starts - 1, seed)[1:]
+    found = []                   # dicts: offsets, residual, scale, signature, starts, verdict
+    failed = 0
+    for x0 in initial:
+        offsets, residual, scale, ok = solve(single, x0, 0, tol)
+        if not ok:
+            failed += 1
+            continue
+        sig = shape_signature(offsets)
+        for item in found:
+            if np.allclose(item["signature"], sig, rtol=1e-6, atol=1e-9 * max(1.0, sig.max())):
+                item["starts"] += 1
+                break
+        else:
+            verdict = linearise(single, offsets).verdict
+            found.append({"offsets": offsets, "residual": residual, "scale": scale,
+                          "signature": sig, "starts": 1, "verdict": verdict})
+    if not found:
+        raise AnalysisError(f"no equilibrium: none of {starts} starts converged (the controller "
+                            f"has no formation at rest in this mode)")
+    primary = next((item for item in found if item["verdict"] == "stable"), found[0])
+    stiffness = single.jacobian(primary["offsets"][None])[0][0]
+    names, _ = symmetries(primary["offsets"], stiffness)
+    others = [{k: item[k] for k in ("offsets", "starts", "signature", "verdict")}
+              for item in found if item is not primary]
+    return EquilibriumResult(primary["offsets"], primary["residual"], primary["scale"], names,
+                             others, starts, primary["starts"], failed, primary["verdict"])
+
+
+def nearest_equilibrium(loop: ClosedLoop, reference: np.ndarray, target: np.ndarray,
+                        design: int = 0, tol: float = 1e-9, tries: int = 4) -> np.ndarray:
+    """The copy of equilibrium ``reference`` (rotated, relabelled) nearest to ``target``, polished.
+
+    Only copies congruent with ``reference`` count (a start that polishes to
+    another equilibrium is dropped).
+
+    Raises
+    ------
+    AnalysisError
+        No aligned copy polishes to an equilibrium.
+    """
+    best = None
+    signature = shape_signature(reference)
+    for _, guess in align(reference, target)[:tries]:
+        offsets, _, _, ok = solve(loop, guess, design, tol)
+        same = np.allclose(shape_signature(offsets), signature, rtol=1e-6,
+                           atol=1e-9 * max(1.0, signature.max()))
+        if ok and same:
+            distance = float(np.linalg.norm(offsets - target))
+            if best is None or distance < best[0]:
+                best = (distance, offsets)
+    if best is None:
+        raise AnalysisError("no equilibrium near the simulated formation")
+    return best[1]
