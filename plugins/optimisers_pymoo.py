@@ -146,6 +146,15 @@ class PatternSearch(Optimiser):
     )
 
     def search(self, problem, x0, budget, rng):
-        from pymoo.algorithms.soo.nonconvex.pattern import PatternSearch as Pattern
+        from pymoo.algorithms.soo.nonconvex import pattern
 
-        return _run(problem, Pattern(x0=x0, init_delta=self.init_delta), budget, rng, False)
+        # pymoo 0.6.2 calls exploration_move without its random state, so the order in which
+        # it explores the variables comes from fresh OS entropy; give it the study's generator
+        explore = pattern.exploration_move
+        seeded = np.random.default_rng(int(rng.integers(0, 2**31 - 1)))
+        pattern.exploration_move = lambda *args, **kwargs: explore(*args, random_state=seeded, **kwargs)
+        try:
+            return _run(problem, pattern.PatternSearch(x0=x0, init_delta=self.init_delta), budget,
+                        rng, False)
+        finally:
+            pattern.exploration_move = explore
