@@ -66,9 +66,11 @@ class Entry:
         if self._loaded is None and self.error is None:
             try:
                 obj = self._entry_point.load()
-            except Exception as exc:  # any import failure of a third party's code
+            except (Exception, SystemExit) as exc:  # any import failure of a third party's code
                 self.error = f"{type(exc).__name__}: {exc}"
             else:
+                self.error = _not_a_plugin(self.group, obj)
+            if self.error is None:
                 if isinstance(obj, type) and not getattr(obj, "name", ""):
                     obj.name = self.name
                 elif isinstance(obj, type) and obj.name != self.name:
@@ -80,6 +82,30 @@ class Entry:
             raise PluginError(f"plug-in {self.name!r} ({self.group}) from distribution "
                               f"{self.distribution!r} failed to load: {self.error}")
         return self._loaded
+
+
+def _interface(group: str):
+    """The base class of every plug-in of ``group``; ``None`` for a group the toolkit does not know."""
+    from . import interfaces
+
+    if group == "optimisers":
+        from .optimiser import Optimiser
+
+        return Optimiser
+    return {"dynamics": interfaces.Dynamics, "terms": interfaces.ControllerTerm,
+            "schedules": interfaces.GainSchedule, "leaders": interfaces.Leader,
+            "obstacles": interfaces.Obstacle, "limits": interfaces.Limits,
+            "checks": interfaces.FailureCheck, "metrics": interfaces.Metric}.get(group)
+
+
+def _not_a_plugin(group: str, obj) -> str | None:
+    """Why ``obj``, loaded from an entry point of ``group``, is not a plug-in; ``None`` if it is."""
+    base = _interface(group)
+    if base is None or (isinstance(obj, type) and issubclass(obj, base)):
+        return None
+    what = f"class {obj.__module__}.{obj.__qualname__}" if isinstance(obj, type) else repr(obj)
+    return (f"TypeError: the entry point gives {what}, which is not a subclass of "
+            f"{base.__module__}.{base.__qualname__}")
 
 
 class Registry:

@@ -360,10 +360,11 @@ def test_cli_errors(args, message, capsys):
     assert message in err and len(err.strip().splitlines()) == 1
 
 
-def test_heavy_imports_stay_lazy():
+def test_heavy_imports_stay_lazy(tmp_path):
     code = ("import sys, formation.analysis, formation.analysis.report, formation.cli.analyze; "
             "print(any(m in sys.modules for m in ('control', 'scipy', 'matplotlib')))")
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                            cwd=tmp_path)  # outside the checkout, whose formation/ would shadow the install
     assert result.stdout.strip() == "False"
 
 

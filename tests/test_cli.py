@@ -67,12 +67,14 @@ def run_dir(tmp_path_factory) -> tuple[Path, str]:
 
 # -- the group ------------------------------------------------------------------
 
-def test_help_lists_every_command_without_importing_it():
+def test_help_lists_every_command_without_importing_it(tmp_path):
     probe = ("import sys; from formation.cli.main import main; code = main(['--help']); "
              "heavy = [m for m in ('formation.cli.simulate', 'formation.cli.validate', "
              "'formation.cli.plugins_cmd', 'matplotlib', 'pymoo', 'control') if m in sys.modules]; "
              "sys.exit(f'imported: {heavy}' if heavy else code)")
-    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60)
+    # run outside the checkout: its formation/ would shadow the installed package
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, timeout=60,
+                          cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     for name, (_, short_help) in COMMANDS.items():
         assert name in done.stdout and short_help in done.stdout
@@ -192,7 +194,7 @@ def test_invalid_set_is_one_line_naming_the_field():
 
 def test_unknown_scenario_is_one_line():
     code, _, err = run("simulate", "no-such-scenario")
-    assert_one_line_error(code, err, "no-such-scenario", "bundled: paper")
+    assert_one_line_error(code, err, "no-such-scenario", "bundled: ", "paper, paper-sensible")
 
 
 @pytest.mark.parametrize("design, fragment", [("1,x,3", "--design"), ("", "--design"),

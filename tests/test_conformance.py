@@ -16,17 +16,20 @@ from formation.plugins.schedules import LatchedDistanceSwitch
 from formation.plugins.terms import VelocityConsensus
 from formation.registry import Entry, Registry
 
-PLUGINS = kit.registered_plugins()
+PLUGINS = kit.registered_plugins(exclude=())
 
 
 KNOWN_BUGS: dict = {}
-"""(group, name) -> reason, for a registered plug-in known to break the contract (none now)."""
+"""(group, name) -> (reason, strict), for a registered plug-in known to break the contract.
+
+``strict=False`` where the failure is random (it may pass by chance)."""
 
 
 def _param(group, name):
     marks = []
     if (group, name) in KNOWN_BUGS:
-        marks.append(pytest.mark.xfail(strict=True, reason=KNOWN_BUGS[(group, name)]))
+        reason, strict = KNOWN_BUGS[(group, name)]
+        marks.append(pytest.mark.xfail(strict=strict, reason=reason))
     return pytest.param(group, name, id=f"{group}:{name}", marks=marks)
 
 
@@ -37,11 +40,10 @@ def test_registered_plugin_conforms(group, name):
     assert report.checks and report.configurations
 
 
-def test_every_group_but_optimisers_is_covered():
+def test_every_group_is_covered():
     groups = {g for g, _ in PLUGINS}
-    assert groups == set(kit.INTERFACES)
-    assert "optimisers" not in groups
-    assert len(PLUGINS) >= 24
+    assert groups == set(kit.INTERFACES) | {kit.OPTIMISERS}
+    assert len(PLUGINS) >= 32
 
 
 # -- a correct third-party term, and broken variants of it ---------------------------
@@ -505,10 +507,11 @@ def test_check_registered_reports_every_failure_with_its_distribution():
         kit.check_registered("terms", "nope", registry=reg)
 
 
-def test_registered_plugins_excludes_optimisers():
+def test_registered_plugins_leave_out_optimisers_unless_asked():
     reg = Registry(entries=[Entry("optimisers", "o", "o:O", "d", FakeEntryPoint(object)),
                             Entry("terms", "t", "t:T", "d", FakeEntryPoint(GoodTerm))])
     assert kit.registered_plugins(registry=reg) == [("terms", "t")]
+    assert kit.registered_plugins(registry=reg, exclude=()) == [("terms", "t"), ("optimisers", "o")]
     assert kit.registered_plugins("optimisers", registry=reg) == [("optimisers", "o")]
 
 
@@ -551,3 +554,94 @@ def test_sample_parameters_sized_for_other_agents_fail():
                 raise ValueError(f"weights: expected {agents} values, got {len(self.weights)}")
     fails(PerAgent, "check_dimensions(4, 2) refused the sample parameters", "weights: expected 4")
     kit.check_plugin(PerAgent, params={"weights": [1.0, 2.0, 3.0, 4.0]})
+
+
+# -- optimisers ------------------------------------------------------------------------
+
+from formation.optimiser import Optimiser  # noqa: E402
+from formation.problem import BudgetExhausted  # noqa: E402
+
+
+class GoodOptimiser(Optimiser):
+    """Seeded uniform batches within the bounds."""
+
+    params = (Param("batch", "-", "points per evaluation", 5, kind="int", lower=1),)
+
+    def search(self, problem, x0, budget, rng):
+        problem.evaluate(x0)
+        while problem.remaining > 0:
+            problem.evaluate(rng.uniform(problem.lower, problem.upper, (self.batch, problem.n_var)))
+        return None
+
+
+def test_a_correct_optimiser_passes():
+    report = kit.check_plugin(GoodOptimiser)
+    assert report.group == "optimisers"
+    assert any("penalty problem" in c for c in report.checks)
+    assert any("constraint problem" in c for c in report.checks)
+    assert any("same seed" in c for c in report.checks)
+    kit.check_optimiser(GoodOptimiser, {"batch": 1}, budget=7)
+
+
+def test_optimiser_on_a_real_scenario(base_path):
+    import formation
+
+    scenario = formation.load_scenario(base_path, {"time.horizon": 3.0})
+    report = kit.check_optimiser(GoodOptimiser, scenario=scenario, budget=6)
+    assert any("scenario problem" in c for c in report.checks)
+
+
+def test_optimiser_leaving_the_bounds():
+    class Wild(GoodOptimiser):
+        def search(self, problem, x0, budget, rng):
+            problem.evaluate(problem.upper + 1.0)
+    fails(Wild, "evaluate was called with a = 11.0 outside its bounds [0, 10]")
+
+
+def test_optimiser_with_a_wrong_batch_shape():
+    class Transposed(GoodOptimiser):
+        def search(self, problem, x0, budget, rng):
+            problem.evaluate(rng.uniform(problem.lower, problem.upper, (4, problem.n_var)).T)
+    fails(Transposed, "shape (3, 4)", "(B, n) = (B, 3)")
+
+
+def test_optimiser_ignoring_the_budget():
+    class Stubborn(GoodOptimiser):
+        def search(self, problem, x0, budget, rng):
+            while True:
+                try:
+                    problem.evaluate(x0)
+                except BudgetExhausted:
+                    pass
+    fails(Stubborn, "kept calling problem.evaluate after it raised BudgetExhausted")
+
+
+def test_optimiser_using_global_randomness():
+    class Unseeded(GoodOptimiser):
+        def search(self, problem, x0, budget, rng):
+            while problem.remaining > 0:
+                problem.evaluate(np.random.default_rng().uniform(problem.lower, problem.upper))
+    fails(Unseeded, "is not deterministic for a seed", "draw every random number from the rng")
+
+
+def test_optimiser_that_evaluates_nothing():
+    class Idle(GoodOptimiser):
+        def search(self, problem, x0, budget, rng):
+            return x0
+    fails(Idle, "stopped after 0 of 24 evaluations")
+
+
+def test_optimiser_returning_a_bad_point():
+    class Scalar(GoodOptimiser):
+        def search(self, problem, x0, budget, rng):
+            problem.evaluate(x0)
+            return 1.0
+    fails(Scalar, "search returned", "None or a finite array of shape (n,) = (3,)")
+
+
+def test_optimiser_options_are_checked():
+    class Lenient(GoodOptimiser):
+        def __init__(self, **kwargs):
+            kwargs.pop("batch", None)
+            super().__init__(**kwargs)
+    fails(Lenient, "batch=0", "was accepted; expected PluginError")

@@ -186,3 +186,128 @@ def test_scenario_with_a_broken_plugin_names_it_and_loads_otherwise(monkeypatch,
     message = str(caught.value)
     assert caught.value.path == "dynamics.kind"
     assert "distribution 'wobbly-dynamics'" in message and "failed to load" in message
+
+
+# -- end to end: distributions installed on sys.path, found by importlib.metadata -------------
+
+import subprocess  # noqa: E402
+import sys  # noqa: E402
+import textwrap  # noqa: E402
+
+TERM_SOURCE = textwrap.dedent('''
+    import numpy as np
+    from formation.interfaces import ControllerTerm
+    from formation.params import Param
+
+
+    class {name}(ControllerTerm):
+        """{doc}"""
+
+        params = (Param("gain", "1/s", "damping weight", role="gain", lower=0.0),
+                  Param("reach", "m", "how far it acts", 3.0, lower=0.0, role="tunable"))
+
+        def acceleration(self, ctx, params):
+            return -params["gain"][:, None, None] * (ctx.velocities - ctx.leader_velocity[:, None, :])
+''')
+
+
+def install_fake_distribution(root, dist, module, source, entry_points):
+    """A distribution as pip leaves it: a module and a ``.dist-info`` with its entry points."""
+    (root / f"{module}.py").write_text(source)
+    info = root / f"{dist.replace('-', '_')}-1.0.dist-info"
+    info.mkdir()
+    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {dist}\nVersion: 1.0\n")
+    lines = [f"[{group}]\n" + "".join(f"{n} = {v}\n" for n, v in items.items())
+             for group, items in entry_points.items()]
+    (info / "entry_points.txt").write_text("\n".join(lines))
+
+
+@pytest.fixture
+def third_parties(tmp_path, monkeypatch):
+    """Four distributions: two claiming one name, one that fails to import, one that works."""
+    terms = "formation.terms"
+    install_fake_distribution(tmp_path, "alpha-formation", "alpha_mod",
+                              TERM_SOURCE.format(name="Spring", doc="Alpha's spring."),
+                              {terms: {"spring": "alpha_mod:Spring"}})
+    install_fake_distribution(tmp_path, "beta-formation", "beta_mod",
+                              TERM_SOURCE.format(name="Spring", doc="Beta's spring."),
+                              {terms: {"spring": "beta_mod:Spring"}})
+    install_fake_distribution(tmp_path, "shaky-formation", "shaky_mod",
+                              "import numpy_nightly_that_does_not_exist\n",
+                              {terms: {"shaky": "shaky_mod:Term"}})
+    install_fake_distribution(tmp_path, "solid-formation", "solid_mod",
+                              TERM_SOURCE.format(name="Damper", doc="A solid damper."),
+                              {terms: {"solid-damper": "solid_mod:Damper"},
+                               "formation.metrics": {"not-a-metric": "solid_mod:Damper"}})
+    monkeypatch.syspath_prepend(str(tmp_path))
+    reset_registry()
+    yield tmp_path
+    reset_registry()
+
+
+def test_installed_third_parties_broken_and_conflicting_do_not_stop_the_others(third_parties):
+    reg = registry()
+    assert {"spring", "shaky", "solid-damper"} <= set(reg.names("terms"))
+    with pytest.raises(PluginError) as caught:
+        reg.get("terms", "spring")
+    message = str(caught.value)
+    assert "'alpha-formation' (alpha_mod:Spring)" in message
+    assert "'beta-formation' (beta_mod:Spring)" in message
+    with pytest.raises(PluginError) as caught:
+        reg.get("terms", "shaky")
+    message = str(caught.value)
+    assert "'shaky'" in message and "distribution 'shaky-formation'" in message
+    assert "ModuleNotFoundError" in message and "numpy_nightly_that_does_not_exist" in message
+    assert reg.get("terms", "solid-damper").__doc__ == "A solid damper."
+    assert reg.get("terms", "velocity-consensus").name == "velocity-consensus"   # built-ins unharmed
+    with pytest.raises(PluginError, match="not a subclass of formation.interfaces.Metric"):
+        reg.get("metrics", "not-a-metric")
+
+
+def test_a_scenario_uses_an_installed_third_party_term(third_parties, base_path):
+    scenario = formation.load_scenario(base_path, {
+        "controller.terms.extra": {"kind": "solid-damper"},
+        "controller.gains.cruise.extra": 0.1, "controller.gains.avoidance.extra": 0.2,
+        "time.horizon": 2.0})
+    assert type(scenario.model.terms["extra"]).name == "solid-damper"
+    assert formation.simulate(scenario).feasible[0]
+
+
+def run_cli(*args, path):
+    env = {**__import__("os").environ, "PYTHONPATH": str(path)}
+    # run from the temporary folder: in the checkout's root, ./formation would shadow the
+    # installed package (which alone has formation.cli) when the toolkit is not installed editable
+    done = subprocess.run([sys.executable, "-m", "formation.cli.main", *args], capture_output=True,
+                          text=True, env=env, timeout=120, cwd=path)
+    assert "Traceback" not in done.stderr, done.stderr
+    return done
+
+
+def test_formation_plugins_lists_broken_conflicting_and_working_plugins(third_parties):
+    done = run_cli("plugins", path=third_parties)
+    assert done.returncode == 0, done.stderr
+    out = done.stdout
+    shaky = next(line for line in out.splitlines() if line.split()[:1] == ["shaky"])
+    assert "shaky-formation" in shaky and "BROKEN: ModuleNotFoundError" in shaky
+    assert "conflicts:" in out and "'alpha-formation'" in out and "'beta-formation'" in out
+    spring = next(line for line in out.splitlines() if line.split()[:1] == ["spring"])
+    assert "CONFLICT: claimed by two distributions" in spring
+    lines = out.splitlines()
+    solid = next(i for i, line in enumerate(lines) if line.split()[:1] == ["solid-damper"])
+    assert "solid-formation" in lines[solid] and "A solid damper." in lines[solid]
+    assert lines[solid + 1].split() == ["parameters:", "gain", "[1/s]", "gain,", "reach", "[m]",
+                                        "=", "3.0", "tunable"]
+    assert "paper-settling" in out                          # the built-ins are still listed
+
+
+def test_formation_plugins_name_shows_one_with_units(third_parties):
+    done = run_cli("plugins", "solid-damper", path=third_parties)
+    assert done.returncode == 0, done.stderr
+    rows = {line.split()[0]: line.split() for line in done.stdout.splitlines()[3:] if line.strip()}
+    assert rows["gain"][:4] == ["gain", "1/s", "(gain", "table)"]
+    assert rows["reach"][:4] == ["reach", "m", "3.0", "tunable"]
+    assert "controller.terms.solid_damper: {kind: solid-damper}" in done.stdout
+    assert "design sets: controller.terms.solid_damper.reach" in done.stdout
+    broken = run_cli("plugins", "shaky", path=third_parties)
+    assert broken.returncode == 0
+    assert "from shaky-formation" in broken.stdout and "BROKEN: ModuleNotFoundError" in broken.stdout

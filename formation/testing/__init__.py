@@ -1,0 +1,143 @@
+"""The conformance kit: the suite every plug-in passes, built-in or third-party.
+
+A plug-in author calls it from their own tests::
+
+    import formation.testing
+
+    def test_my_term_conforms():
+        formation.testing.check_plugin(MyTerm, params={"reach": 12.0})
+
+    def test_everything_installed_conforms():
+        formation.testing.check_registered()      # every installed plug-in but the optimisers
+        formation.testing.check_registered("optimisers", "my-optimiser")
+
+The toolkit's own ``tests/test_conformance.py`` runs exactly the same checks
+on every registered plug-in, so what passes here is what the engine relies
+on. Every check raises :class:`AssertionError` with a message that says which
+method broke which rule, with the shapes involved and the configuration being
+checked, e.g. ``MyTerm.acceleration returned shape (3, 4) but the contract is
+(B, A, D) = (3, 4, 2) [params={}, D=2, O=1]`` or ``MyTerm.acceleration
+mutated its input ctx.velocities; a component must never write into the
+arrays it is given [params={}, D=2, O=0]``.
+
+What is checked
+---------------
+For every plug-in (any group):
+
+- the class subclasses its group's interface and is concrete; ``params`` is a
+  tuple of :class:`~formation.params.Param` with unique names; gains
+  (``role="gain"``) only on controller terms;
+- **parameters round-trip**: ``cls(**inst.get_params()).get_params()`` equals
+  ``inst.get_params()``, and the values are YAML-serialisable
+  (``yaml.safe_dump``, then the toolkit's strict loader, loads back equal);
+- **bad parameters are refused with PluginError** naming the parameter: an
+  unknown keyword; a gain passed to the constructor; a missing required
+  parameter; a number outside its declared interval; a string outside its
+  choices; a non-boolean for a ``bool``; a non-list for a vector.
+
+For every component (all groups but optimisers), in addition:
+
+- **no mutation of inputs**: every input array is compared with a copy after
+  the call; then the call is repeated with every input (and every cached
+  pairwise quantity of the context) made read-only with
+  ``setflags(write=False)``, which turns an in-place write into an error;
+  the two calls must agree exactly (determinism);
+- **batch equals one-by-one exactly**: the batched call is repeated for each
+  candidate alone (batch of one) and the rows compared with
+  ``np.array_equal``; for stateful components (schedules, metrics) over a
+  whole synthetic run, including a run whose batch is compacted half-way
+  (finished candidates removed, as the engine does);
+- the sample parameters pass ``check_dimensions(A, D)`` for each size checked;
+- outputs are ``numpy.ndarray`` of the contract's shape and dtype (float64
+  for numbers, bool for masks, an integer dtype for modes) and finite on
+  valid input.
+
+Per group:
+
+``terms`` (:class:`~formation.interfaces.ControllerTerm`)
+    ``acceleration(ctx, params)`` is (B, A, D) float64 and finite; ``params``
+    holds every gain and tunable as (B,) arrays, different per candidate.
+``schedules`` (:class:`~formation.interfaces.GainSchedule`)
+    ``modes`` is a non-empty tuple of unique strings; ``init_state`` arrays
+    lead with B; ``select`` returns (B,) integers in ``range(len(modes))``.
+``dynamics`` (:class:`~formation.interfaces.Dynamics`)
+    ``step`` returns new (B, A, D) float64 arrays sharing no memory with its
+    inputs; rest with zero input stays at rest; zero input keeps velocity
+    (unless the instance sets ``conformance_dissipative = True``, e.g. drag).
+``leaders`` (:class:`~formation.interfaces.Leader`)
+    ``state(t, batch)`` gives (batch, D) position and velocity, D in {2, 3},
+    every row equal (a function of time only), earlier results unchanged by
+    later calls, velocity the (right) derivative of position.
+``obstacles`` (:class:`~formation.interfaces.Obstacle`)
+    ``radius`` is a finite float >= 0; ``measure`` gives (B, N) distances >= 0
+    and (B, N, D) unit directions pointing away from the core (a small step
+    along them does not bring a point closer); ``passed`` is (B,) bool.
+``limits`` (:class:`~formation.interfaces.Limits`)
+    ``limit`` gives (B, A, D) float64 and (B, A) bool; unsaturated agents keep
+    their command exactly; no command norm grows; limiting twice changes
+    nothing more (to rounding); an instance with a numeric ``max_acceleration``
+    (``max_speed``) never exceeds it; ``limit_speed`` gives (B, A, D) float64.
+``checks`` (:class:`~formation.interfaces.FailureCheck`)
+    ``failed(ctx)`` is (B,) bool; ``reason`` a non-empty string.
+``metrics`` (:class:`~formation.interfaces.Metric`)
+    ``result_name`` a non-empty identifier (``settling_time`` exactly for a
+    :class:`~formation.interfaces.SettlingMetric`, never for another);
+    ``sense`` ``"min"`` or ``"max"``; ``init_state`` arrays lead with B;
+    after each ``update``, ``value`` is (B,) float64 (``nan`` and ``inf``
+    allowed: "not reached", "no obstacle") and ``done`` (B,) bool; a settling
+    metric's ``error`` maps (B, A, D) to (B,) finite, and its ``partial``
+    is (B,) finite and never decreases over a run.
+``optimisers`` (:class:`~formation.optimiser.Optimiser`)
+    ``local`` and ``sees_constraints`` are booleans; options are static; run
+    by the toolkit's driver with a small budget on a synthetic problem (in
+    penalty and in constraint mode) or on ``scenario=``: every evaluated
+    batch is (B, n) or (n,), finite and within the bounds; the budget is
+    respected and spent; ``evaluate`` is not called again and again after
+    ``BudgetExhausted``; ``search`` returns ``None`` or an (n,) array; the
+    same seed evaluates the same designs in the same order
+    (:mod:`formation.testing.optimisers`).
+
+Contexts
+--------
+Contexts are :class:`~formation.interfaces.StepContext` objects built directly
+(as the engine builds them), with batch B = 3, agents A = 4, dimension D = 2
+and 3 (a class that supports only some sets ``conformance_dims = (2,)``),
+and O = 0, 1 and 2 built-in circles that no agent touches; leader state,
+obstacle passage and mode differ per candidate. As in the engine, a term
+sees ``ctx.mode`` but not yet ``ctx.acceleration`` / ``ctx.saturated``
+(``None``); a schedule sees neither; checks and metrics see all three.
+:func:`make_context` and :func:`make_run` build them for your own tests.
+
+Parameters for the check
+------------------------
+A plug-in with required parameters needs sample values: pass ``params=``
+(a dict, or a list of dicts to check several configurations), or give the
+class a ``conformance_params`` attribute (or classmethod) holding the same;
+``params=`` wins. Without either, the defaults are used. Unless ``dims=`` or
+``conformance_dims`` says otherwise, a configuration whose vector parameters
+have D = 2 or 3 components is checked in D dimensions only (give one
+configuration per dimension); per-agent parameters must be sized for A = 4
+agents.
+
+Modules
+-------
+``suite`` (the entry points), ``classes`` (class-level rules), ``checker``
+(messages, construction, parameters), ``stateless`` (pure batched methods:
+terms, checks), ``motion`` (dynamics, limits, obstacles, leaders),
+``stateful`` (schedules, metrics over a run), ``optimisers``, ``contexts``
+(:func:`make_context`, :func:`make_run`), ``arrays`` (copy, freeze, slice),
+``config`` (the sizes above). Import from ``formation.testing`` itself: the
+module layout may change.
+"""
+
+from __future__ import annotations
+
+from .config import AGENTS, BATCH, DIMS, DT, INTERFACES, OBSTACLE_COUNTS, OPTIMISERS, RUN_STEPS
+from .contexts import make_context, make_run
+from .optimisers import BUDGET
+from .report import ConformanceReport
+from .suite import check_optimiser, check_plugin, check_registered, registered_plugins
+
+__all__ = ["check_plugin", "check_optimiser", "check_registered", "registered_plugins",
+           "make_context", "make_run", "ConformanceReport", "INTERFACES", "OPTIMISERS", "BATCH",
+           "AGENTS", "DIMS", "DT", "OBSTACLE_COUNTS", "RUN_STEPS", "BUDGET"]
