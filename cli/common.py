@@ -74,13 +74,10 @@ def echo_json(value) -> None:
 
 
 def format_number(value, unit: str = "") -> str:
-    """``value`` to 6 significant digits with its unit; ``-`` for none."""
-    if value is None:
-        return "-"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return str(value)
-    text = f"{value:.6g}"
-    return f"{text} {unit}".rstrip() if unit and unit != "-" else text
+    """``value`` to 6 significant digits with its unit (see :func:`formation.output.format_number`)."""
+    from formation.output import format_number as formatted
+
+    return formatted(value, unit)
 
 
 def echo_table(rows: list[tuple[str, str]]) -> None:

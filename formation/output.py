@@ -129,3 +129,13 @@ def _close(fig) -> None:
         import matplotlib.pyplot as plt
 
         plt.close(fig)
+
+
+def format_number(value, unit: str = "") -> str:
+    """``value`` to 6 significant digits with its unit; ``-`` for none."""
+    if value is None:
+        return "-"
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        return str(value)
+    text = f"{value:.6g}"
+    return f"{text} {unit}".rstrip() if unit and unit != "-" else text

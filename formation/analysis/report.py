@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..output import format_number
 from .closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
 from .equilibrium import EquilibriumResult, equilibrium, nearest_equilibrium, ring_radius, solve
 from .linearise import Linearisation, linearise, loop_margins, nonlinear_system
@@ -135,7 +136,7 @@ class Analysis:
 
     def rows(self) -> list[tuple[str, str]]:
         """The human report: ``(label, value)`` rows."""
-        num = _number
+        num = format_number
         lin, eq = self.linearisation, self.equilibrium
         obstacle = ("dropped" if self.point.obstacle_distance is None
                     else f"frozen, leader {num(self.point.obstacle_distance, 'm')} from it "
@@ -200,16 +201,6 @@ class Analysis:
         for warning in self.warnings:
             rows.append(("warning", warning))
         return rows
-
-
-def _number(value, unit: str = "") -> str:
-    """``value`` to 6 significant digits with its unit; ``-`` for none (as the CLI prints)."""
-    if value is None:
-        return "-"
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        return str(value)
-    text = f"{value:.6g}"
-    return f"{text} {unit}".rstrip() if unit and unit != "-" else text
 
 
 def _pole_text(pole: complex) -> str:
