@@ -317,7 +317,7 @@ def run(model: Model, params: CandidateParams, record: bool = False,
     """
     if model.order not in ORDERS:
         raise ValueError(f"order must be one of {ORDERS}, got {model.order!r}")
-    # --- fast-path dispatch (formation/fast.py) ---------------------------------
+    # --- fast-path dispatch (formation/fast/) -----------------------------------
     if engine not in ENGINES:
         raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
     if engine == "fast" and record:

@@ -1,0 +1,212 @@
+"""numpy's arithmetic where the kernels must match it bit for bit.
+
+* ``np.minimum`` / ``np.maximum`` (nan-propagating): :func:`_nan_min`, :func:`_nan_max`.
+* ``np.add.reduce`` of a contiguous run: numpy's pairwise summation
+  (:func:`_sum`: :func:`_block_sum` inline, :func:`_pairwise_sum` beyond 128 values).
+* ``array ** p``: numpy runs its own inner loop of ``np.power`` (on AVX-512
+  machines a SIMD pow that differs from the C library's in the last bit for a
+  few percent of arguments). Over a long run one such bit grows into a
+  visibly different trajectory, so the obstacle term calls numpy's very loop
+  (:func:`_call_ufunc_loop`). Its address is read from the ufunc object
+  (``PyUFuncObject.functions``), and it is used only after it has reproduced
+  ``np.power`` bit for bit on a test set (:func:`power_loop`); otherwise the
+  kernels fall back to the C library's ``pow``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .jit import INLINE, STEP, intrinsic, kernel, types
+
+
+@intrinsic
+def _call_ufunc_loop(typingctx, address, call):
+    """Call the numpy inner loop at ``address`` with ``call`` = (args[3], dimensions[1], steps[3]).
+
+    A numpy ufunc loop is ``void (char **args, npy_intp const *dimensions,
+    npy_intp const *steps, void *data)``; the address is a runtime value, so
+    the compiled code stays cacheable.
+    """
+    sig = types.void(types.int64, call)
+
+    def codegen(context, builder, signature, args):
+        from llvmlite import ir
+
+        byte_ptr = ir.IntType(8).as_pointer()
+        intp = context.get_value_type(types.intp)
+        fnty = ir.FunctionType(ir.VoidType(), [byte_ptr.as_pointer(), intp.as_pointer(),
+                                               intp.as_pointer(), byte_ptr])
+        function = builder.inttoptr(args[0], fnty.as_pointer())
+        view = context.make_array(signature.args[1])(context, builder, args[1])
+        base = builder.bitcast(view.data, intp.as_pointer())
+        loop_args = builder.bitcast(base, byte_ptr.as_pointer())
+        dimensions = builder.gep(base, [ir.Constant(ir.IntType(32), 3)])
+        steps = builder.gep(base, [ir.Constant(ir.IntType(32), 4)])
+        builder.call(function, [loop_args, dimensions, steps, ir.Constant(byte_ptr, None)])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
+@kernel(STEP)
+def _nan_min(a, b):
+    """``np.minimum``: nan if either is nan."""
+    if a != a or b != b:
+        return np.nan
+    return a if a <= b else b
+
+
+@kernel(STEP)
+def _nan_max(a, b):
+    """``np.maximum``: nan if either is nan."""
+    if a != a or b != b:
+        return np.nan
+    return a if a >= b else b
+
+
+@kernel(INLINE)
+def _block_sum(a, start, n):
+    """numpy's pairwise_sum for a block of ``n <= 128`` values (8 accumulators)."""
+    if n < 8:
+        res = 0.0
+        for i in range(start, start + n):
+            res += a[i]
+        return res
+    r0, r1, r2, r3 = a[start], a[start + 1], a[start + 2], a[start + 3]
+    r4, r5, r6, r7 = a[start + 4], a[start + 5], a[start + 6], a[start + 7]
+    i = 8
+    end = n - n % 8
+    while i < end:
+        p = start + i
+        r0 += a[p]
+        r1 += a[p + 1]
+        r2 += a[p + 2]
+        r3 += a[p + 3]
+        r4 += a[p + 4]
+        r5 += a[p + 5]
+        r6 += a[p + 6]
+        r7 += a[p + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += a[start + i]
+        i += 1
+    return res
+
+
+@kernel(STEP)
+def _pairwise_sum(a, start, n, stack, left):
+    """numpy's pairwise summation of ``a[start:start + n]`` (``np.add.reduce`` of a contiguous run).
+
+    Above 128 values numpy splits the run in two halves (the first a multiple
+    of 8 long) and adds the halves' sums; done here with an explicit stack
+    (``stack`` int64 (3, 64), ``left`` float64 (64,), the caller's scratch),
+    since numba's disk cache does not handle recursive functions.
+    """
+    if n <= 128:
+        return _block_sum(a, start, n)
+    right_start = stack[0]
+    right_n = stack[1]
+    stage = stack[2]                           # 0: computing the left half, 1: the right half
+    top = 0
+    cur_start, cur_n = start, n
+    while True:
+        while cur_n > 128:                     # descend into left halves
+            half = cur_n // 2
+            half -= half % 8
+            right_start[top] = cur_start + half
+            right_n[top] = cur_n - half
+            stage[top] = 0
+            top += 1
+            cur_n = half
+        value = _block_sum(a, cur_start, cur_n)
+        while top > 0 and stage[top - 1] == 1:  # both halves known: combine and go up
+            top -= 1
+            value = left[top] + value
+        if top == 0:
+            return value
+        left[top - 1] = value                  # a left half is done: do its right half
+        stage[top - 1] = 1
+        cur_start, cur_n = right_start[top - 1], right_n[top - 1]
+
+
+@kernel(INLINE)
+def _sum(a, n, stack, left):
+    """``np.add.reduce(a[:n])``: a block of up to 128 values inline, a longer run out of line."""
+    if n <= 128:
+        return _block_sum(a, 0, n)
+    return _pairwise_sum(a, 0, n, stack, left)
+
+
+# -- numpy's power loop ---------------------------------------------------------
+
+_POW_LOOP: int | None = None
+
+
+def _read_power_loop() -> int:
+    import ctypes
+
+    ufunc = np.power
+    pointer = ctypes.sizeof(ctypes.c_void_p)
+    address = id(ufunc)
+    head = 2 * pointer                                       # PyObject_HEAD
+    nin, nout, nargs = (ctypes.c_int * 3).from_address(address + head)
+    if (nin, nout, nargs) != (2, 1, 3):
+        return 0
+    offset = head + 4 * ctypes.sizeof(ctypes.c_int)          # nin, nout, nargs, identity
+    functions = ctypes.c_void_p.from_address(address + offset).value
+    ntypes = ctypes.c_int.from_address(address + offset + 2 * pointer).value
+    if not functions or ntypes != ufunc.ntypes:
+        return 0
+    signature = ctypes.CFUNCTYPE(None, ctypes.POINTER(ctypes.c_void_p),
+                                 ctypes.POINTER(ctypes.c_ssize_t),
+                                 ctypes.POINTER(ctypes.c_ssize_t), ctypes.c_void_p)
+    for index, types_ in enumerate(ufunc.types):
+        if types_ == "dd->d":
+            loop = ctypes.c_void_p.from_address(functions + index * pointer).value
+            if loop and _loop_reproduces_power(signature(loop)):
+                return int(loop)
+    return 0
+
+
+def _loop_reproduces_power(loop) -> bool:
+    """Whether ``loop`` gives ``array ** p`` bit for bit, all at once and a few values at a time."""
+    import ctypes
+
+    rng = np.random.default_rng(12345)
+    bases = np.concatenate([rng.uniform(0.0, 3.0, 3000), rng.uniform(0.0, 1e3, 3000),
+                            np.exp(rng.uniform(-30.0, 30.0, 3000)),
+                            [0.0, -0.0, 1.0, -1.5, np.inf, -np.inf, np.nan, 5e-324, 1e308]])
+
+    def call(exponent, out, start, n):
+        pointers = (ctypes.c_void_p * 3)(bases.ctypes.data + 8 * start, exponent.ctypes.data,
+                                         out.ctypes.data + 8 * start)
+        loop(pointers, (ctypes.c_ssize_t * 1)(n), (ctypes.c_ssize_t * 3)(8, 0, 8), None)
+
+    for p in (4.0, 2.0, 3.0, 0.5, -1.0, 1.0, 0.0, 2.5, 7.25):
+        with np.errstate(all="ignore"):
+            expected = bases ** p
+        exponent = np.array([p])
+        out = np.full_like(bases, 17.0)
+        call(exponent, out, 0, len(bases))
+        if not np.array_equal(out, expected, equal_nan=True):
+            return False
+        for n in (1, 2, 3):                        # as the kernel calls it: one value per obstacle
+            out = np.full_like(bases, 17.0)
+            for start in range(0, 150, n):
+                call(exponent, out, start, n)
+            if not np.array_equal(out[:150], expected[:150], equal_nan=True):
+                return False
+    return True
+
+
+def power_loop() -> int:
+    """Address of numpy's validated float64 power loop, or 0 (the C library's pow is used)."""
+    global _POW_LOOP
+    if _POW_LOOP is None:
+        try:
+            _POW_LOOP = _read_power_loop()
+        except Exception:  # any surprise in numpy's layout: use the C library's pow
+            _POW_LOOP = 0
+    return _POW_LOOP
