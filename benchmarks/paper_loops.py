@@ -53,7 +53,10 @@ def avoidance_gains(x) -> np.ndarray:
 
 @njit(cache=True)
 def _command(r, v, lx, ly, g, out):
-    """u of every agent from positions ``r`` and velocities ``v`` (A, 2), clipped; saturated count."""
+    """u of every agent (into ``out``) from positions ``r``, velocities ``v`` (A, 2), clipped.
+
+    Returns how many agents were clipped.
+    """
     n = r.shape[0]
     saturated = 0
     for i in range(n):
@@ -111,7 +114,8 @@ def reference_one(x, r0, v0, steps, metrics):
             effort += (u[i, 0] ** 2 + u[i, 1] ** 2) * DT
             lag += (v[i, 0] - 5.0) ** 2 + (v[i, 1] - 5.0) ** 2
             for j in range(i + 1, n):
-                closest = min(closest, math.sqrt((r[i, 0] - r[j, 0]) ** 2 + (r[i, 1] - r[j, 1]) ** 2))
+                pair = math.sqrt((r[i, 0] - r[j, 0]) ** 2 + (r[i, 1] - r[j, 1]) ** 2)
+                closest = min(closest, pair)
                 spread += (v[i, 0] - v[j, 0]) ** 2 + (v[i, 1] - v[j, 1]) ** 2
         failed = closest < MIN_SEPARATION or clearance < MIN_CLEARANCE
         settled = math.sqrt(spread) + math.sqrt(lag) < TOLERANCE
@@ -167,7 +171,8 @@ def _step(t, r, v, u, latch, x):
     r_next = r + v * DT + u * (DT * DT / 2.0)
     v_next = v + u * DT
     latch = _latched(latch, t + DT, x[5])
-    return r_next, v_next, command(r_next, v_next, t + DT, avoidance_gains(x) if latch else CRUISE), latch
+    gains = avoidance_gains(x) if latch else CRUISE
+    return r_next, v_next, command(r_next, v_next, t + DT, gains), latch
 
 
 def judge(positions, velocities, latch) -> tuple[float, int, bool]:

@@ -1,4 +1,4 @@
-"""formation's performance in one run: simulation cost, the usual ways, end to end, memory, start-up.
+"""formation's performance in one run: simulation cost, the usual ways, end to end, memory.
 
 Usage::
 
@@ -168,10 +168,10 @@ def cost_table(rows: list[dict]) -> str:
               "numpy"]
     body = []
     for r in rows:
-        fast_all = r["fast_all"] if r["fast_all"] is not None else (
-            r["fast_1"] if r["batch"] == 1 else None)
+        fast_all = r["fast_all"]                 # batch 1: one thread whatever is asked
         body.append([str(r["batch"]), str(r["designs"]), f"{r['steps']:.0f}",
-                     cell(r["reference"]), cell(r["fast_1"]), cell(fast_all), cell(r["numpy"], "{:.0f}"),
+                     cell(r["reference"]), cell(r["fast_1"]), cell(fast_all),
+                     cell(r["numpy"], "{:.0f}"),
                      f"{r['fast_1'] / r['reference']:.2f}x",
                      cell(None if fast_all is None else fast_all / r["reference"], "{:.2f}x"),
                      cell(None if r["numpy"] is None else r["numpy"] / r["fast_1"], "{:.0f}x"),
@@ -227,14 +227,18 @@ def python_user_table(rows: list[dict]) -> str:
 
 # -- 3. end to end ---------------------------------------------------------------------
 
-def end_to_end(scenario, seed: int) -> dict:
-    """Wall time of interior-point (300, from the initial point) and GA (10 000)."""
+def end_to_end_one(scenario, method: str, budget: int, seed: int):
     from formation.study import run_study
 
+    return run_study(scenario, method, {}, budget, seed)
+
+
+def end_to_end(scenario, seed: int) -> dict:
+    """Wall time of interior-point (300, from the initial point) and GA (10 000)."""
     out = {}
     for method, budget in (("interior-point", 300), ("ga", 10_000)):
         start = time.perf_counter()
-        result, _ = run_study(scenario, method, {}, budget, seed)
+        result, _ = end_to_end_one(scenario, method, budget, seed)
         out[method] = {"budget": budget, "evaluations": result.evaluations,
                        "seconds": time.perf_counter() - start,
                        "best": float(result.best_objective)}
@@ -276,11 +280,11 @@ def end_to_end_table(warm: dict, cold: list[dict]) -> str:
     body = [[f"{m} (warm)", str(r["evaluations"]), f"{r['seconds']:.2f}", f"{r['best']:.1f}"]
             for m, r in warm.items()]
     for run in cold:
-        body.append([f"fresh process, {run['label']}: first simulate", "1",
-                     f"{run['first_result']:.2f}", ""])
-        body.append([f"fresh process, {run['label']}: interior-point",
+        body.append([f"fresh process, {run['label']}: import + first simulate (serial driver)",
+                     "1", f"{run['first_result']:.2f}", ""])
+        body.append([f"fresh process, {run['label']}: interior-point (+ parallel driver)",
                      str(run["evaluations"]), f"{run['interior_point']:.2f}",
-                     f"(process in all {run['process']:.1f} s)"])
+                     f"(whole process {run['process']:.1f} s)"])
     return table(header, body)
 
 
@@ -354,18 +358,19 @@ def verdicts(cost: list[dict], python_rows: list[dict], warm: dict, help_s: floa
          lambda v: v <= TARGETS["ga"]),
         ("formation --help < 0.3 s (median)", help_s, " s", lambda v: v < TARGETS["help"]),
     ]
+    lines = [f"{'PASS' if ok(value) else 'MISS'}  {text}: {value:.2f}{unit}"
+             for text, value, unit, ok in checks]
     if big["fast_all"] is not None:
-        checks.insert(1, (f"(for information) the same on {big['threads']} threads",
-                          big["fast_all"] / big["reference"], "x",
-                          lambda v: v <= TARGETS["fast_vs_reference"]))
-    return "\n".join(f"{'PASS' if ok(value) else 'MISS'}  {text}: {value:.2f}{unit}"
-                     for text, value, unit, ok in checks)
+        lines.insert(1, f"info  the same with the fast path on {big['threads']} threads: "
+                        f"{big['fast_all'] / big['reference']:.2f}x")
+    return "\n".join(lines)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--quick", action="store_true", help="a short run (see the docstring)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the random designs and optimisers")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="seed of the random designs and the optimisers (default 0)")
     parser.add_argument("--no-cold", action="store_true", help="skip the fresh-process runs")
     args = parser.parse_args(argv)
     quick = args.quick
@@ -382,12 +387,16 @@ def main(argv=None) -> int:
     cost = [cost_row(scenario, designs[:2 if quick else 8], 1, repeat, True),
             cost_row(scenario, designs[:64], 64, repeat, True),
             cost_row(scenario, designs, 1024, repeat, not quick)]
-    print("\n1. cost per simulation [us] (same designs across a row; steps/sim: mean observed "
-          "steps; same steps: designs where the reference stops at the fast path's step)")
+    print("\n1. cost per simulation [us], wall time (every path of a row on the same designs; "
+          "steps/sim: mean observed steps;\n   same steps: share of designs where the reference "
+          "and the numpy path stop at the fast path's step)")
     print(cost_table(cost))
 
     labelled = [(ref["label"], np.array(ref["design"], dtype=float)) for ref in scenario.references]
-    labelled = labelled[1:] if quick else labelled + [(f"random #{i}", designs[i]) for i in range(2)]
+    if quick:
+        labelled = labelled[1:]
+    else:
+        labelled += [(f"random #{i}", designs[i]) for i in range(2)]
     python_rows = python_user_rows(scenario, labelled)
     print("\n2. what a Python user would write (dt = 0.1 s grid up to the fast path's stop; "
           "checks and settling applied afterwards; published settling times reproduced)")
@@ -400,11 +409,13 @@ def main(argv=None) -> int:
 
     params = scenario.candidate_params(designs)
     phases = [("fast path, batch 1 024, all threads", lambda: fast.run(scenario.model, params)),
-              ("interior-point, budget 300", lambda: end_to_end_one(scenario, "interior-point", 300))]
+              ("interior-point, budget 300",
+               lambda: end_to_end_one(scenario, "interior-point", 300, args.seed))]
     if not quick:
         phases[1:1] = [("numpy path, batch 64", lambda: engine.run(
             scenario.model, scenario.candidate_params(designs[:64]), engine="numpy"))]
-        phases.append(("GA, 10 000 evaluations", lambda: end_to_end_one(scenario, "ga", 10_000)))
+        phases.append(("GA, 10 000 evaluations",
+                       lambda: end_to_end_one(scenario, "ga", 10_000, args.seed)))
     print("\n4. memory peak per phase")
     print(memory(phases))
 
@@ -413,12 +424,6 @@ def main(argv=None) -> int:
     print(f"\ntargets (load average now {os.getloadavg()[0]:.2f})")
     print(verdicts(cost, python_rows, warm, help_s))
     return 0
-
-
-def end_to_end_one(scenario, method: str, budget: int):
-    from formation.study import run_study
-
-    return run_study(scenario, method, {}, budget, 0)
 
 
 if __name__ == "__main__":
