@@ -56,9 +56,11 @@ def _no_refcount_option() -> dict:
     return {"_nrt": False} if hasattr(CPUTargetOptions, "_nrt") else {}
 
 
-#: helpers called every step: no allocation, no reference counting
+#: the step loop and helpers of scalars only (LLVM inlines those): no allocation, no
+#: reference counting
 STEP = {"error_model": "numpy", **_no_refcount_option()}
-#: small helpers of a step, inlined into their caller at numba's level
+#: helpers of a step that take arrays, inlined into their caller at numba's level (a call
+#: passing arrays costs 30-40 ns; each inlined copy costs compile time)
 INLINE = {**STEP, "inline": "always"}
 #: one candidate's whole run (allocates its scratch arrays)
 ONE_RUN = {"error_model": "numpy"}

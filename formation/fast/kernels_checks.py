@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 from .codes import CHECK_CLEARANCE, CHECK_SEPARATION
-from .jit import INLINE, STEP, kernel
+from .jit import INLINE, kernel
 
 
 @kernel(INLINE)

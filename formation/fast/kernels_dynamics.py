@@ -8,7 +8,7 @@ import math
 
 from .codes import (DYN_ZOH, DYN_ZOH_DRAG, F_DECAY, F_DRAG, F_DT, F_DT2_HALF, F_HALF_DT,
                     F_MAX_SPEED, F_PHI1, F_PHI2, F_SIXTH_DT, I_DYN, I_HAS_SPEED)
-from .jit import INLINE, STEP, kernel
+from .jit import INLINE, kernel
 
 
 @kernel(INLINE)

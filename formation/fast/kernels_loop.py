@@ -10,8 +10,9 @@ the observations.
 The step loop, :func:`_run` (both step orders in one loop, so that its
 helpers are compiled into it once), is compiled without reference counting,
 and every helper it calls per step is inlined into it (numba's
-``inline="always"``): a step calls nothing but numpy's power loop. A call
-would cost 30-40 ns for the arrays it passes, a step costs about 350 ns.
+``inline="always"``; helpers of scalars only are left to LLVM, which inlines
+them): a step calls nothing but numpy's power loop. A call would cost 30-40
+ns for the arrays it passes, a step costs about 350 ns.
 The state of step ``k + 1`` is copied over that of step ``k`` (swapping
 array references would cost reference-count updates every step).
 """
@@ -20,8 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from .codes import (F_CAP, F_DT, F_HYSTERESIS, I_HAS_CAP, I_ORDER, I_SCHED, I_STEPS, O_REASON, O_SETTLED,
-                    O_STEPS, ORDER_PAPER)
+from .codes import (F_CAP, F_DT, F_HYSTERESIS, I_HAS_CAP, I_ORDER, I_SCHED, I_STEPS, O_REASON,
+                    O_SETTLED, O_STEPS, ORDER_PAPER)
 from .jit import INLINE, ONE_RUN, STEP, kernel
 from .kernels_checks import _first_failure
 from .kernels_context import _context, _schedule
@@ -56,7 +57,10 @@ def _scratch(n_agents, dim, n_obs, n_terms):
 @kernel(INLINE)
 def _observe(t, mode, passed, closest, clearance, r, v, vl, a, sat, n_obs, check_kind, check_par,
              metric_kind, fpar, ipar, values, settle, pair_buf, lag_buf, stack, left):
-    """Checks, settling and metrics on one state; returns (index of the failed check or -1, stop)."""
+    """Checks, settling and metrics on one state.
+
+    Returns (index of the failed check or -1, whether the run stops).
+    """
     reason = _first_failure(check_kind, check_par, closest, clearance, n_obs, r, v)
     done, partial = _settling(ipar, fpar, settle, t, mode, passed, v, vl, fpar[F_DT], pair_buf,
                               lag_buf, stack, left)

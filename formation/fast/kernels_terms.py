@@ -108,7 +108,10 @@ def _offset(g, heading, slot, r, rl, vl, three):
 
 @kernel(INLINE)
 def _obstacle(g, strength, odir, three):
-    """Obstacle repulsion of one agent: ``g sum_o dir_o w_o`` (``strength`` (O,), ``odir`` (O, D))."""
+    """Obstacle repulsion of one agent: ``g sum_o dir_o w_o``.
+
+    ``strength`` (O,): the agent's ``w_o``; ``odir`` (O, D): its directions from the obstacles.
+    """
     px = py = pz = 0.0
     for o in range(strength.shape[0]):
         w = strength[o]

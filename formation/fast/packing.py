@@ -55,7 +55,8 @@ def _states(model: Model, batch: int):
 
 
 def _terms(model: Model, params: CandidateParams, agents: int, dim: int):
-    """Kinds (T,), statics (T, 2), per-agent vectors (T, A, D), gains (B, T, modes), tunables (B, T)."""
+    """Every term's kind (T,), statics (T, 2), per-agent vectors (T, A, D), gains (B, T, modes)
+    and tunable (B, T)."""
     batch = params.batch
     n_terms = len(model.terms)
     n_modes = len(model.schedule.modes)
