@@ -29,13 +29,8 @@ DESIGN = (
 
 
 def parse_design(w: Where, tree, model: Model, modes) -> DesignMap:
-    items = w.sequence(tree, "design", "design", required=False) or []
     variables, names = [], set()
-    for i, item in enumerate(items):
-        path = f"design[{i}]"
-        if not isinstance(item, dict):
-            raise w.error(items, i, path, "expected a mapping with name, sets, lower, upper, initial")
-        w.keys(item, path, [p.name for p in DESIGN])
+    for _, item, path in w.records(tree, "design", "design", [p.name for p in DESIGN]):
         name, sets, scale, lower, upper, initial, fd_step = (w.field(item, p, path) for p in DESIGN)
         if name in names:
             raise w.error(item, "name", f"{path}.name", f"design variable {name!r} is declared twice")

@@ -66,17 +66,12 @@ def parse_objective(w: Where, tree, metric_names) -> ObjectiveSpec:
     values = {p.name: w.field(node, p, "objective") for p in FIELDS}
     _known_metric(w, node, "metric", "objective.metric", values["metric"], metric_names)
     bounds = []
-    items = w.sequence(node, "constraints", "objective.constraints", required=False) or []
-    for i, item in enumerate(items):
-        path = f"objective.constraints[{i}]"
-        if not isinstance(item, dict):
-            raise w.error(items, i, path, "expected a mapping with metric and min or max")
-        w.keys(item, path, ["metric", "min", "max"])
+    for i, item, path in w.records(node, "constraints", "objective.constraints", ["metric", "min", "max"]):
         name = w.field(item, BOUND_METRIC, path)
         _known_metric(w, item, "metric", f"{path}.metric", name, metric_names)
         low, high = w.field(item, BOUND_MIN, path), w.field(item, BOUND_MAX, path)
         if low is None and high is None:
-            raise w.error(items, i, path, "expected min or max (or both)")
+            raise w.error(node["constraints"], i, path, "expected min or max (or both)")
         bounds.append(Bound(name, low, high))
     names = w.sequence(node, "objectives", "objective.objectives", required=False)
     objectives = ObjectiveSpec.objectives

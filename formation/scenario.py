@@ -355,15 +355,10 @@ def _term_gains(w: Where, mode_node, term_id, term, path):
 
 
 def _references(w: Where, tree, design: DesignMap) -> list[dict]:
-    items = w.sequence(tree, "references", "references", required=False) or []
     refs = []
     label_p = Param("label", "-", "what the design vector is", REQUIRED, kind="str")
     design_p = Param("design", "-", "raw design vector", REQUIRED, kind="vector")
-    for i, item in enumerate(items):
-        path = f"references[{i}]"
-        if not isinstance(item, dict):
-            raise w.error(items, i, path, "expected a mapping with label, design, published")
-        w.keys(item, path, ["label", "design", "published"])
+    for _, item, path in w.records(tree, "references", "references", ["label", "design", "published"]):
         label = w.field(item, label_p, path)
         vector = w.field(item, design_p, path)
         if len(vector) != len(design):

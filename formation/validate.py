@@ -50,6 +50,17 @@ class Where:
             raise self.error(parent, key, path, f"expected a list, got {_kind(node)}")
         return node if isinstance(node, LocatedList) else LocatedList(node)
 
+    def records(self, parent: Any, key: Any, path: str, allowed):
+        """Each mapping of the optional list ``parent[key]``, keys checked: ``(i, item, item_path)``."""
+        items = self.sequence(parent, key, path, required=False) or []
+        allowed = list(allowed)
+        for i, item in enumerate(items):
+            item_path = f"{path}[{i}]"
+            if not isinstance(item, dict):
+                raise self.error(items, i, item_path, f"expected a mapping with {', '.join(allowed)}")
+            self.keys(item, item_path, allowed)
+            yield i, item, item_path
+
     def keys(self, node: LocatedDict, path: str, allowed) -> None:
         """Unknown keys are errors, with the closest allowed names suggested."""
         allowed = list(allowed)
