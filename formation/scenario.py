@@ -48,6 +48,7 @@ AGENTS = (
 MAX_STEPS = 100_000_000
 """Longest run, in steps: beyond it a horizon is almost certainly a typo."""
 DEFAULT_METRICS = ("min-agent-distance", "min-obstacle-clearance", "saturated-steps", "peak-speed",
+                   "final-leader-distance",
                    "control-effort")
 REQUIRED_METRICS = {"min_agent_distance": "min-agent-distance",
                     "min_obstacle_distance": "min-obstacle-clearance"}

@@ -27,7 +27,8 @@ from ..plugins import terms as _terms
 from .codes import (CHECK_CLEARANCE, CHECK_FINITE, CHECK_SEPARATION, DYN_RK4, DYN_ZOH,
                     DYN_ZOH_DRAG, F_DECAY, F_DRAG, F_DT2_HALF, F_HALF_DT, F_PHI1, F_PHI2,
                     F_SIXTH_DT, LEADER_CONSTANT, LEADER_WAYPOINTS, METRIC_EFFORT,
-                    METRIC_MIN_AGENT, METRIC_MIN_OBSTACLE, METRIC_PEAK_SPEED, METRIC_SATURATED,
+                    METRIC_FINAL_LEADER, METRIC_MIN_AGENT, METRIC_MIN_OBSTACLE, METRIC_PEAK_SPEED,
+                    METRIC_SATURATED,
                     SCHED_CONSTANT, SCHED_HYSTERESIS, SCHED_LATCHED, SETTLE_HOLD, SETTLE_PAPER,
                     TERM_INVERSE_DISTANCE, TERM_OBSTACLE, TERM_OFFSET_SPRING, TERM_RING_SPRING,
                     TERM_UNIT_VECTOR, TERM_VELOCITY_CONSENSUS, TERM_VELOCITY_MATCH)
@@ -186,6 +187,7 @@ METRIC_ADAPTERS = {
     _metrics.SaturatedSteps: lambda m: METRIC_SATURATED,
     _metrics.PeakSpeed: lambda m: METRIC_PEAK_SPEED,
     _metrics.ControlEffort: lambda m: METRIC_EFFORT,
+    _metrics.FinalLeaderDistance: lambda m: METRIC_FINAL_LEADER,
 }
 
 

@@ -55,7 +55,7 @@ def _scratch(n_agents, dim, n_obs, n_terms):
 
 
 @kernel(INLINE)
-def _observe(t, mode, passed, closest, clearance, r, v, vl, a, sat, n_obs, check_kind, check_par,
+def _observe(t, mode, passed, closest, clearance, r, v, rl, vl, a, sat, n_obs, check_kind, check_par,
              metric_kind, fpar, ipar, values, settle, pair_buf, lag_buf, stack, left):
     """Checks, settling and metrics on one state.
 
@@ -64,7 +64,7 @@ def _observe(t, mode, passed, closest, clearance, r, v, vl, a, sat, n_obs, check
     reason = _first_failure(check_kind, check_par, closest, clearance, n_obs, r, v)
     done, partial = _settling(ipar, fpar, settle, t, mode, passed, v, vl, fpar[F_DT], pair_buf,
                               lag_buf, stack, left)
-    _metrics(metric_kind, values, closest, clearance, n_obs, sat, v, a, fpar[F_DT], lag_buf,
+    _metrics(metric_kind, values, closest, clearance, n_obs, sat, r, rl, v, a, fpar[F_DT], lag_buf,
              stack, left)
     capped = ipar[I_HAS_CAP] == 1 and partial >= fpar[F_CAP]
     return reason, reason >= 0 or done or capped
@@ -130,7 +130,7 @@ def _run(b, gains, tune, switch, term_kind, term_par, term_vec, points, units, a
         _control(b, mode, state[3 * c], state[3 * c + 1], leader[2 * c], leader[2 * c + 1], od,
                  odir, radii, term_kind, term_par, term_vec, gains, tune, ipar, fpar,
                  state[3 * c + 2], sat[c], strength, pow_work, pow_call)
-        reason, stop = _observe(t, mode, lp, closest, clearance, r, v, vl, a, sat[0], n_obs,
+        reason, stop = _observe(t, mode, lp, closest, clearance, r, v, rl, vl, a, sat[0], n_obs,
                                 check_kind, check_par, metric_kind, fpar, ipar, values, settle,
                                 pair_buf, lag_buf, stack, left)
         if stop:

@@ -13,7 +13,8 @@ import math
 import numpy as np
 
 from .codes import (F_HOLD_SLACK, F_TOLERANCE, I_SETTLE, I_TRIGGER_SWITCH, METRIC_MIN_AGENT,
-                    METRIC_MIN_OBSTACLE, METRIC_PEAK_SPEED, METRIC_SATURATED, SETTLE_PAPER)
+                    METRIC_MIN_OBSTACLE, METRIC_PEAK_SPEED, METRIC_SATURATED, SETTLE_PAPER,
+                    METRIC_FINAL_LEADER)
 from .jit import INLINE, STEP, kernel
 from .npmath import _nan_max, _nan_min, _sum
 
@@ -133,6 +134,18 @@ def _peak_speed(v):
 
 
 @kernel(INLINE)
+def _farthest_from_leader(r, rl):
+    """The largest agent-leader distance (nan-propagating, as numpy's max of the roots)."""
+    farthest = -np.inf
+    for i in range(r.shape[0]):
+        s = 0.0
+        for d in range(r.shape[1]):
+            s += (r[i, d] - rl[d]) * (r[i, d] - rl[d])
+        farthest = _nan_max(farthest, math.sqrt(s))
+    return farthest
+
+
+@kernel(INLINE)
 def _effort(a, lag_buf, stack, left):
     """Sum of the squared command components, numpy's summation order."""
     q = 0
@@ -144,7 +157,8 @@ def _effort(a, lag_buf, stack, left):
 
 
 @kernel(INLINE)
-def _metrics(metric_kind, values, closest, clearance, n_obs, sat, v, a, dt, lag_buf, stack, left):
+def _metrics(metric_kind, values, closest, clearance, n_obs, sat, r, rl, v, a, dt, lag_buf, stack,
+             left):
     """One observed step of every metric other than the settling one."""
     for m in range(metric_kind.shape[0]):
         kind = metric_kind[m]
@@ -161,5 +175,7 @@ def _metrics(metric_kind, values, closest, clearance, n_obs, sat, v, a, dt, lag_
             values[m] += count
         elif kind == METRIC_PEAK_SPEED:
             values[m] = _nan_max(values[m], _peak_speed(v))
+        elif kind == METRIC_FINAL_LEADER:
+            values[m] = _farthest_from_leader(r, rl)
         else:  # METRIC_EFFORT
             values[m] += _effort(a, lag_buf, stack, left) * dt
