@@ -24,7 +24,7 @@ option_option = click.option("--option", "options", multiple=True, metavar="KEY=
                                   "(e.g. --option pop_size=50). Repeatable.")
 
 
-def parse_options(method: str, items) -> dict:
+def parse_options(items) -> dict:
     """``KEY=VALUE`` strings to the optimiser's keyword arguments (values as YAML)."""
     from formation.errors import PluginError
     from formation.yamlio import load_value
@@ -85,7 +85,7 @@ def optimize(scenario, method, budget, seed, options, prefilter, overrides, out,
 
     loaded = load(scenario, overrides)
     progress = Progress(budget, f"{method} ")
-    result, problem = run_study(loaded, method, parse_options(method, options), budget, seed, out,
+    result, problem = run_study(loaded, method, parse_options(options), budget, seed, out,
                                 listeners=[progress], prefilter=prefilter)
     progress.close()
     before = simulate(loaded, None).row(0)

@@ -11,7 +11,6 @@ parameter's own :class:`~formation.params.Param`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -154,15 +153,7 @@ class DesignMap:
                                   f"{array[np.argmax(bad), j]:g}")
         return array
 
-    def in_bounds(self, design: np.ndarray) -> np.ndarray:
-        """Bool (B,): every variable within its declared bounds."""
-        design = np.atleast_2d(design)
-        return np.all((design >= self.lower) & (design <= self.upper), axis=1)
-
     def effective(self, design: np.ndarray) -> list[tuple[Target, np.ndarray]]:
         """Targets and their effective per-candidate values ``(B,)``."""
         return [(v.target, design[:, j] * v.scale) for j, v in enumerate(self.variables)]
 
-
-def scale_is_valid(scale: float) -> bool:
-    return isinstance(scale, (int, float)) and not isinstance(scale, bool) and math.isfinite(scale) and scale > 0

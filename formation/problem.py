@@ -265,7 +265,7 @@ class Problem:
         if not self.constrained:
             return np.zeros((len(result), 0))
         columns = []
-        for check, reason in zip(self.scenario.model.checks, self._reasons()):
+        for check in self.scenario.model.checks:
             margin = check.margin(result.metrics)
             fired = np.array([f == check.reason for f in result.failure])
             if margin is None:
@@ -275,9 +275,6 @@ class Problem:
             columns.append(np.nan_to_num(margin, nan=1.0, posinf=1.0, neginf=-1.0))
         columns.append(np.where(result.settled, -1.0, 1.0))
         return np.concatenate([np.stack(columns, axis=1), bounds], axis=1)
-
-    def _reasons(self):
-        return [c.reason for c in self.scenario.model.checks]
 
     def merit(self, evaluation: Evaluation) -> np.ndarray:
         """One number per row for optimisers that cannot see constraints.

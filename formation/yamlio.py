@@ -79,11 +79,6 @@ def _construct_float(loader, node):
     return float(text)
 
 
-def _construct_int(loader, node):
-    value = yaml.SafeLoader.construct_yaml_int(loader, node)
-    return value
-
-
 def _stack(loader) -> list:
     """Keys and indices from the document root to the node being built (for messages)."""
     stack = getattr(loader, "_located_path", None)
@@ -139,7 +134,6 @@ def _construct_sequence(loader, node):
 
 
 StrictLoader.add_constructor("tag:yaml.org,2002:float", _construct_float)
-StrictLoader.add_constructor("tag:yaml.org,2002:int", _construct_int)
 StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
 
