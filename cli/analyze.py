@@ -45,6 +45,11 @@ def analyze(scenario, design, mode, obstacle_distance, overrides, locus_gain, st
     continuous time and as sampled at the scenario's step, the loop margins
     at agent 1's x-acceleration input, and the linear model's prediction of
     the remaining settling time after the obstacle against the simulation's.
+
+    \b
+    Examples:
+      formation analyze paper --design 24.0777,0.0021,66.2946,16.8299,22.0434,50.8013 --out runs/analyze
+      formation analyze paper --mode cruise --obstacle-distance 40 --no-settling --json
     """
     from formation.analysis import report
     from formation.analysis.closedloop import AnalysisError

@@ -85,3 +85,48 @@ def echo_table(rows: list[tuple[str, str]]) -> None:
     width = max((len(label) for label, _ in rows), default=0)
     for label, value in rows:
         click.echo(f"{label:<{width}}  {value}")
+
+
+def robust_options(command):
+    """``--robust``, ``--draws``, ``--draw-seed``, ``--max-failure-rate``: a statistic over draws."""
+    options = [
+        click.option("--robust", "robust", default=None, metavar="STAT",
+                     help="Minimise a statistic over the scenario's uncertainty draws: worst, "
+                          "mean, quantile:0.95 or cvar:0.1 (default: the scenario's "
+                          "objective.robust, else nominal)."),
+        click.option("--draws", type=click.IntRange(min=1, max=1_000_000), default=None,
+                     help="Number of draws (default: the scenario's uncertainty.draws)."),
+        click.option("--draw-seed", type=click.IntRange(min=0, max=2**63 - 1), default=None,
+                     help="Seed of the draws (default: the scenario's uncertainty.seed)."),
+        click.option("--max-failure-rate", type=click.FloatRange(min=0.0, max=1.0), default=None,
+                     help="Largest share of draws that may fail (default 0)."),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
+def executor_options(command):
+    """``--workers N`` (local processes) and ``--scheduler ADDRESS`` (Dask)."""
+    command = click.option(
+        "--scheduler", default=None, metavar="ADDRESS",
+        help="Run on Dask: local:N starts a local cluster of N worker processes, "
+             "tcp://HOST:PORT joins a running scheduler (pip install "
+             "\"formation-toolkit[dask]\").")(command)
+    return click.option("--workers", type=click.IntRange(min=1, max=4096), default=None,
+                        help="Run on N local worker processes (default: this process, "
+                             "all cores).")(command)
+
+
+def objective_spec(scenario, robust, draws, draw_seed, max_failure_rate):
+    """The scenario's objective with the robust options applied (:func:`formation.studies.robust_objective`)."""
+    from formation.studies import robust_objective
+
+    return robust_objective(scenario, robust, draws, draw_seed, max_failure_rate)
+
+
+def open_executor(workers, scheduler):
+    """The executor of ``--workers`` / ``--scheduler`` (close it when done)."""
+    from formation.executors import make_executor
+
+    return make_executor(workers, scheduler)

@@ -24,11 +24,23 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "reproduce": ("formation.cli.reproduce:reproduce", "The paper's study in one command."),
     "analyze": ("formation.cli.analyze:analyze", "Linearised stability analysis of a design."),
     "pareto": ("formation.cli.pareto:pareto", "Settling time against clearance: the Pareto front."),
+    "animate": ("formation.cli.animate:animate", "Animate the swarm as a GIF or MP4."),
+    "plot": ("formation.cli.plot:plot", "Figures from a scenario: the potential field."),
+    "report": ("formation.cli.report:report", "One self-contained HTML page for a run directory."),
+    "evaluate": ("formation.cli.evaluate:evaluate", "A design over the scenario's uncertainty draws."),
 }
 """Command name -> (``module:function`` of the click command, short help)."""
 
 USAGE_EXIT = 2
 """Exit code for bad input: a usage error, an invalid scenario or design."""
+
+FAILURE_EXIT = 1
+"""Exit code for a failure that is not bad input: a plug-in's bug, an unexpected error."""
+
+DEBUG_ENV = "FORMATION_DEBUG"
+"""``FORMATION_DEBUG=1`` shows the traceback of any error, like ``--debug``."""
+
+_debug = False
 
 
 class LazyGroup(click.Group):
@@ -77,8 +89,18 @@ def _suggestion(name: str, known) -> str:
 @click.group(cls=LazyGroup, lazy_commands=COMMANDS,
              context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="formation-toolkit", prog_name="formation")
-def formation() -> None:
-    """Design and tune swarm formation controllers that fly around obstacles."""
+@click.option("--debug", is_flag=True, help=f"Show the traceback of an error (or set {DEBUG_ENV}=1).")
+def formation(debug: bool) -> None:
+    """Design and tune swarm formation controllers that fly around obstacles.
+
+    \b
+    Examples:
+      formation simulate paper --design 24.0777,0.0021,66.2946,16.8299,22.0434,50.8013
+      formation optimize paper --method ga --budget 3000 --out runs/ga
+      formation report runs/ga
+    """
+    global _debug
+    _debug = _debug or debug
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -86,8 +108,11 @@ def main(argv: list[str] | None = None) -> int:
 
     Bad input (a :class:`~formation.errors.FormationError`, a click usage
     error, a file that cannot be written) prints one line
-    ``formation: error: <message>`` to stderr and returns 2; any other
-    exception prints one line and returns 1. No traceback is shown.
+    ``formation: error: <message>`` to stderr and returns 2; a plug-in's
+    failure while simulating (:class:`~formation.errors.PluginFailure`) and
+    any other exception print one line and return 1. SIGINT / SIGTERM
+    during a study print the best so far and return 130 / 143. No traceback
+    is shown unless ``--debug`` or ``FORMATION_DEBUG=1`` is given.
 
     Parameters
     ----------
@@ -99,7 +124,30 @@ def main(argv: list[str] | None = None) -> int:
     int
         The exit code.
     """
-    from formation.errors import FormationError
+    import os
+
+    global _debug
+    _debug = os.environ.get(DEBUG_ENV, "").strip() not in ("", "0")
+    _note_compilation()
+    return _run(argv)
+
+
+def _note_compilation() -> None:
+    """On a terminal, say so on stderr while a first run compiles the fast path's kernels.
+
+    Terminal only, like the progress bars: pipes, files and tests (whose
+    captured output may be parsed as JSON) see nothing, and the library
+    itself stays silent unless a front end asks (:mod:`formation.notices`).
+    """
+    from formation.cli.progress import print_compile_notice, stderr_is_terminal
+    from formation.notices import set_compile_notice
+
+    if stderr_is_terminal():
+        set_compile_notice(print_compile_notice)
+
+
+def _run(argv) -> int:
+    from formation.errors import FormationError, PluginFailure, StudyInterrupted
 
     try:
         code = formation.main(argv, prog_name="formation", standalone_mode=False)
@@ -109,21 +157,42 @@ def main(argv: list[str] | None = None) -> int:
     except click.exceptions.NoArgsIsHelpError as exc:
         click.echo(exc.ctx.get_help())
         return 0
+    except StudyInterrupted as stop:
+        return _interrupted(stop)
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130)
+    except PluginFailure as exc:
+        return _fail(str(exc), FAILURE_EXIT, exc)
     except FormationError as exc:
-        return _fail(str(exc), USAGE_EXIT)
+        return _fail(str(exc), USAGE_EXIT, exc)
     except OSError as exc:  # a path given on the command line cannot be read or written
         where = f"{exc.filename}: " if exc.filename else ""
-        return _fail(f"{where}{exc.strerror or exc}", USAGE_EXIT)
+        return _fail(f"{where}{exc.strerror or exc}", USAGE_EXIT, exc)
     except click.UsageError as exc:
         hint = f" (see '{exc.ctx.command_path} --help')" if exc.ctx is not None else ""
         return _fail(exc.format_message() + hint, exc.exit_code)
     except click.ClickException as exc:
         return _fail(exc.format_message(), exc.exit_code)
-    except click.Abort:
-        return _fail("aborted", 1)
+    except click.Abort:  # click turns Ctrl-C at a prompt into Abort
+        return _fail("interrupted", 130)
     except Exception as exc:  # the last guard: one line, never a traceback
-        return _fail(f"unexpected {type(exc).__name__}: {exc}", 1)
+        first = str(exc).splitlines()[0] if str(exc) else ""
+        return _fail(f"unexpected {type(exc).__name__}: {first} (run with --debug for the traceback)",
+                     FAILURE_EXIT, exc)
     return code if isinstance(code, int) else 0
+
+
+def _interrupted(stop) -> int:
+    """SIGINT / SIGTERM stopped a study: the best so far, where it is, how to resume."""
+    result = stop.result
+    if result is None or result.best_design is None:
+        return _fail(f"interrupted by {stop.name} before any evaluation", stop.exit_code)
+    design = ",".join(f"{x:.6g}" for x in result.best_design)
+    where = (f"; written to {stop.out}/result.json and best.yaml; the same command resumes"
+             if stop.out is not None else "; give --out DIR to keep the records and resume")
+    return _fail(f"interrupted by {stop.name} after {result.evaluations} evaluations; best so far "
+                 f"{result.best_objective:.6g} ({'feasible' if result.feasible else 'not feasible'}) "
+                 f"at {design}{where}", stop.exit_code)
 
 
 def _discard_stdout() -> None:
@@ -134,8 +203,13 @@ def _discard_stdout() -> None:
     os.dup2(devnull, sys.stdout.fileno())
 
 
-def _fail(message: str, code: int) -> int:
-    click.echo(f"formation: error: {message}", err=True)
+def _fail(message: str, code: int, exc: BaseException | None = None) -> int:
+    if _debug and exc is not None:
+        import traceback
+
+        traceback.print_exception(exc)
+    click.echo(f"formation: error: {' '.join(message.split()) if chr(10) in message else message}",
+               err=True)
     return code
 
 

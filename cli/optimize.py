@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import click
 
-from formation.cli.common import echo_json, load, set_option
+from formation.cli.common import (echo_json, executor_options, load, open_executor,
+                                  robust_options, set_option)
+from formation.cli.progress import Progress
+from formation.cli.validation import SEED
 
 DEFAULT_SCENARIO = "paper"
 
@@ -38,86 +40,48 @@ def parse_options(items) -> dict:
     return options
 
 
-class Progress:
-    """A one-line progress display on stderr when it is a terminal; silent otherwise."""
-
-    def __init__(self, budget: int, label: str = ""):
-        self.budget = budget
-        self.label = label
-        self.enabled = sys.stderr.isatty()
-
-    def __call__(self, problem, evaluation, first) -> None:
-        if not self.enabled:
-            return
-        done = problem.evaluations
-        width = 30
-        filled = int(width * min(done, self.budget) / self.budget)
-        best = problem.best.objective
-        click.echo(f"\r{self.label}[{'#' * filled}{'.' * (width - filled)}] {done}/{self.budget} "
-                   f"best {best:.6g}", nl=False, err=True)
-
-    def close(self) -> None:
-        if self.enabled:
-            click.echo("", err=True)
-
-
 @click.command()
 @click.argument("scenario", required=False, default=DEFAULT_SCENARIO, metavar="[SCENARIO]")
 @method_option
 @budget_option
-@click.option("--seed", type=int, default=0, show_default=True, help="Seed of every random draw.")
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of every random draw.")
 @option_option
 @prefilter_option
+@robust_options
+@executor_options
 @set_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
               help="Run directory: evaluations.csv, best.yaml, result.json (resumed if present).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
-def optimize(scenario, method, budget, seed, options, prefilter, overrides, out, as_json):
+def optimize(scenario, method, budget, seed, options, prefilter, robust, draws, draw_seed,
+             max_failure_rate, workers, scheduler, overrides, out, as_json):
     """Tune the design vector of SCENARIO (default: the bundled paper scenario).
 
     Every optimiser stops at the same evaluation budget; every evaluation is
     recorded in DIR/evaluations.csv and the best design written into
     DIR/best.yaml, ready for 'formation simulate'. Ends with a table like the
-    paper's Tables 1 and 2.
+    paper's Tables 1 and 2. With --robust, each candidate is simulated on
+    the same draws of the scenario's uncertainty section and the statistic
+    over them is minimised (failures: the objective section's penalty or
+    constraint, on the failure rate).
+
+    \b
+    Examples:
+      formation optimize paper --method ga --budget 10000 --out runs/ga
+      formation optimize paper --method ga --budget 3000 --robust worst --draws 64 \\
+        --set objective.failure=constraint --workers 2 --out runs/robust-ga
     """
-    from formation.api import simulate
-    from formation.study import run_study
+    from formation.studies import optimize as run_optimize
 
     loaded = load(scenario, overrides)
-    progress = Progress(budget, f"{method} ")
-    result, problem = run_study(loaded, method, parse_options(options), budget, seed, out,
-                                listeners=[progress], prefilter=prefilter)
-    progress.close()
-    before = simulate(loaded, None).row(0)
-    summary = summarise(loaded, method, seed, result, before)
-    summary["prefilter"] = {"name": prefilter, "rejected": problem.rejected,
-                            "simulated": problem.evaluations - problem.rejected}
-    if out is not None:
-        from formation.output import write_json
-
-        write_json(out / "result.json", summary)
+    with open_executor(workers, scheduler) as executor, Progress(budget, method) as progress:
+        study = run_optimize(loaded, method, budget, seed, parse_options(options), robust, draws,
+                             draw_seed, max_failure_rate, prefilter, executor, out,
+                             listeners=[progress])
     if as_json:
-        echo_json(summary)
+        echo_json(study.summary)
     else:
-        print_table(loaded, summary)
-
-
-def summarise(scenario, method: str, seed: int, result, before: dict) -> dict:
-    """The run's summary as plain data (what ``--json`` prints and result.json holds)."""
-    design = scenario.design
-    best = result.best_design
-    return {
-        "scenario": scenario.name, "method": method, "seed": seed,
-        "best_objective": result.best_objective, "best_design": [float(x) for x in best],
-        "feasible": bool(result.feasible), "evaluations": int(result.evaluations),
-        "wall_time": result.wall_time, "objective": scenario.objective.metric,
-        "initial_design": design.initial.tolist(), "initial_objective": before[scenario.objective.metric],
-        "returned": [None if r is None else [float(x) for x in r] for r in result.returned],
-        "variables": [{"name": v.name, "sets": v.sets, "scale": v.scale, "unit": v.unit,
-                       "initial": v.initial, "optimised": float(x),
-                       "initial_effective": v.initial * v.scale, "optimised_effective": float(x) * v.scale}
-                      for v, x in zip(design.variables, best)],
-    }
+        print_table(loaded, study.summary)
 
 
 def print_table(scenario, summary: dict) -> None:
@@ -131,10 +95,20 @@ def print_table(scenario, summary: dict) -> None:
     for r in rows:
         click.echo("  ".join(cell.ljust(w) for cell, w in zip(r, widths)).rstrip())
     metric = summary["objective"]
-    click.echo(f"\n{metric}: {_fmt(summary['initial_objective'])} at the initial point -> "
+    if summary.get("robust"):
+        metric = f"{summary['robust']['statistic']} {metric} over the draws"
+    failed = summary.get("initial_failure")
+    initial = _fmt(summary["initial_objective"]) + (f" ({failed})" if failed else "")
+    click.echo(f"\n{metric}: {initial} at the initial point -> "
                f"{_fmt(summary['best_objective'])} ({summary['method']}, seed {summary['seed']}, "
                f"{summary['evaluations']} evaluations, {summary['wall_time']:.1f} s, "
                f"{'feasible' if summary['feasible'] else 'NOT feasible'})")
+    robust = summary.get("robust")
+    if robust:
+        click.echo(f"robust: {robust['statistic']} of {summary['objective']} over {robust['draws']} draws "
+                   f"(seed {robust['seed']}), at most {robust['max_failure_rate']:g} of them "
+                   f"failed; {robust['simulations']} simulations, "
+                   f"{robust['skipped_by_racing']} skipped by racing")
     pre = summary.get("prefilter", {})
     if pre.get("name", "none") != "none":
         click.echo(f"prefilter {pre['name']}: {pre['rejected']} designs rejected without simulating, "

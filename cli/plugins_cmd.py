@@ -9,15 +9,29 @@ import click
 
 @click.command()
 @click.argument("name", required=False)
-def plugins(name):
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the plug-ins (or plug-in NAME) as one JSON object.")
+def plugins(name, as_json):
     """List the installed plug-ins by group, or show plug-in NAME's parameters.
 
     A plug-in that fails to import is listed as BROKEN with its error; two
     distributions claiming one name are listed as conflicts.
+
+    \b
+    Examples:
+      formation plugins
+      formation plugins ga
+      formation plugins min-obstacle-clearance --json
     """
     from formation.registry import registry
 
-    if name is None:
+    if as_json:
+        from formation.cli import plugins_json
+        from formation.cli.common import echo_json
+
+        echo_json(plugins_json.listing(registry()) if name is None
+                  else plugins_json.details(registry(), matching(registry(), name)))
+    elif name is None:
         _echo_listing(registry())
     else:
         _echo_details(registry(), name)
@@ -100,8 +114,14 @@ def first_line(obj) -> str:
     return doc.splitlines()[0] if doc else ""
 
 
-def _echo_details(reg, name: str) -> None:
-    """Every plug-in called ``name`` (a name is unique within a group) with its parameters."""
+def matching(reg, name: str) -> list:
+    """Every registered plug-in called ``name``, in group order.
+
+    Raises
+    ------
+    PluginError
+        No plug-in has that name (with a suggestion).
+    """
     from formation.errors import PluginError
     from formation.registry import GROUPS, suggest
 
@@ -110,7 +130,14 @@ def _echo_details(reg, name: str) -> None:
         known = sorted({entry.name for group in GROUPS for entry in reg.entries(group)})
         raise PluginError(f"no plug-in named {name!r}{suggest(name, known)}; "
                           f"'formation plugins' lists them")
-    for index, entry in enumerate(matches):
+    return matches
+
+
+def _echo_details(reg, name: str) -> None:
+    """Every plug-in called ``name`` (a name is unique within a group) with its parameters."""
+    from formation.errors import PluginError
+
+    for index, entry in enumerate(matching(reg, name)):
         if index:
             click.echo()
         click.echo(f"{entry.name} ({entry.group}) from {entry.distribution}: {entry.value}")

@@ -7,6 +7,8 @@ from pathlib import Path
 import click
 
 from formation.cli.common import echo_json, load, set_option
+from formation.cli.optimize import prefilter_option
+from formation.cli.validation import SEED
 
 PUBLISHED_OPTIMA = {"interior-point": "fmincon (Table 1)", "ga": "ga (Table 2)"}
 """Which of the scenario's references each of our methods is set against."""
@@ -18,18 +20,25 @@ PUBLISHED_OPTIMA = {"interior-point": "fmincon (Table 1)", "ga": "ga (Table 2)"}
               help="Evaluations for our interior point (the paper's fmincon used 149).")
 @click.option("--ga-budget", type=click.IntRange(min=1), default=10_000, show_default=True,
               help="Evaluations for our GA.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=SEED, default=0, show_default=True, help="Seed of every random draw.")
+@prefilter_option
 @set_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
-              help="Write both runs (DIR/interior-point, DIR/ga) and DIR/reproduce.json.")
+              help="Write both runs (DIR/interior-point, DIR/ga), DIR/reproduce.json and the "
+                   "figures (convergence.png, error.png, paths.png).")
 @click.option("--json", "as_json", is_flag=True, help="Print the comparison as JSON.")
-def reproduce(scenario, ip_budget, ga_budget, seed, overrides, out, as_json):
+def reproduce(scenario, ip_budget, ga_budget, seed, prefilter, overrides, out, as_json):
     """Simulate the paper's three design vectors, run our interior point from the
     paper's initial point and our GA, and print our numbers beside the published
     ones (141.9 / 34.0 / 34.7 s).
+
+    \b
+    Examples:
+      formation reproduce --out runs/reproduce
+      formation reproduce paper --ga-budget 2000 --prefilter stability --json
     """
     from formation.api import simulate
-    from formation.cli.optimize import Progress
+    from formation.cli.progress import Progress
     from formation.errors import ScenarioError
     from formation.study import run_study
 
@@ -41,13 +50,13 @@ def reproduce(scenario, ip_budget, ga_budget, seed, overrides, out, as_json):
     rows = [_reference_row(ref, result.row(i)) for i, ref in enumerate(loaded.references)]
     runs = []
     for method, budget in (("interior-point", ip_budget), ("ga", ga_budget)):
-        progress = Progress(budget, f"{method} ")
-        found, _ = run_study(loaded, method, {}, budget, seed,
-                             out / method if out is not None else None, listeners=[progress])
-        progress.close()
+        with Progress(budget, method) as progress:
+            found, _ = run_study(loaded, method, {}, budget, seed,
+                                 out / method if out is not None else None, listeners=[progress],
+                                 prefilter=prefilter)
         check = simulate(loaded, found.best_design).row(0)
         published = next((r for r in loaded.references if r["label"] == PUBLISHED_OPTIMA[method]), None)
-        runs.append({"method": method, "budget": budget, "seed": seed,
+        runs.append({"method": method, "budget": budget, "seed": seed, "prefilter": prefilter,
                      "evaluations": found.evaluations, "wall_time": found.wall_time,
                      "best_objective": found.best_objective, "best_design": found.best_design.tolist(),
                      "resimulated": check["settling_time"], "min_agent_distance": check["min_agent_distance"],
@@ -58,6 +67,9 @@ def reproduce(scenario, ip_budget, ga_budget, seed, overrides, out, as_json):
         from formation.output import write_json
 
         write_json(out / "reproduce.json", report)
+        from formation.figures.run_figures import write_reproduce_figures
+
+        write_reproduce_figures(out, loaded, report)
     if as_json:
         echo_json(report)
     else:

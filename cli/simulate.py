@@ -19,23 +19,42 @@ HEADLINE = ("settling_time", "min_agent_distance", "min_obstacle_distance")
 
 @click.command()
 @scenario_argument
-@click.option("--design", type=NumberList(), default=None,
-              help="Raw design vector, comma-separated (default: the scenario's initial point).")
+@click.option("--design", "designs", type=NumberList(), multiple=True,
+              help="Raw design vector, comma-separated (default: the scenario's initial point). "
+                   "Repeat to overlay several designs in one error plot.")
 @set_option
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               metavar="DIR", help="Write result, trajectory, scenario and plots to DIR.")
-def simulate(scenario, design, overrides, as_json, out):
+def simulate(scenario, designs, overrides, as_json, out):
     """Simulate one design vector on SCENARIO (a file or a bundled name like 'paper').
 
     Prints the settling time, feasibility and every metric; with --out also
     writes result.json, trajectory.npz/.csv, the scenario with this design as
     scenario.yaml (simulating it again reproduces the run), paths.png and
     error.png.
+
+    With several --design options every design is simulated; --json prints a
+    list of result objects, and --out writes one run directory per design
+    (DIR/1-LABEL, ...), DIR/simulate.json and DIR/error.png with every
+    design's error overlaid (the paper's Fig. 4).
+
+    \b
+    Examples:
+      formation simulate paper --design 24.0777,0.0021,66.2946,16.8299,22.0434,50.8013
+      formation simulate paper --set time.horizon=60 --out runs/sim --json
+      formation simulate paper --design 20,30,50,20,30,50 \\
+        --design 91.9202,1.5019,82.4238,14.4036,34.2422,409.643 --out runs/fig4
     """
     from formation.api import simulate as run_simulation
 
     loaded = load(scenario, overrides)
+    if len(designs) > 1:
+        from formation.cli.simulate_many import simulate_many
+
+        simulate_many(loaded, list(designs), as_json, out)
+        return
+    design = designs[0] if designs else None
     result = run_simulation(loaded, design, record=out is not None)
     row = {"scenario": loaded.name, **result.row(0)}
     if out is not None:
@@ -137,19 +156,7 @@ def trajectory_csv(trace) -> str:
 
 
 def write_plots(out: Path, scenario, trace, row: dict) -> None:
-    """``paths.png`` (the paper's Fig. 5) and ``error.png`` (Fig. 4) of one run."""
-    from formation import plotting
+    """``paths.png`` (the paper's Figs. 1 and 5) and ``error.png`` (Fig. 4) of one run."""
+    from formation.figures.run_figures import write_simulation_figures
 
-    plotting.save_figure(plotting.plot_paths(trace, scenario), out / "paths.png")
-    tolerance, unit = settling_tolerance(scenario.model.settling)
-    label = f"settling time {format_number(row['settling_time'], 's')}"
-    figure = plotting.plot_error([trace], [label], tolerance, unit=unit)
-    plotting.save_figure(figure, out / "error.png")
-
-
-def settling_tolerance(settling) -> tuple[float | None, str]:
-    """The settling metric's ``tolerance`` and its unit; ``(None, "")`` if it has none."""
-    declared = {p.name: p for p in settling.params}
-    if "tolerance" not in declared:
-        return None, ""
-    return float(settling.tolerance), declared["tolerance"].unit
+    write_simulation_figures(out, scenario, trace, row)

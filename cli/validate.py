@@ -4,19 +4,43 @@ from __future__ import annotations
 
 import click
 
-from formation.cli.common import load, scenario_argument, set_option
+from formation.cli.common import echo_json, load, scenario_argument, set_option
 
 
 @click.command()
 @scenario_argument
 @set_option
-def validate(scenario, overrides):
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
+def validate(scenario, overrides, as_json):
     """Check SCENARIO (a file or a bundled name) and summarise it in one line.
 
     Exits 0 when it is valid; otherwise prints the first problem as
-    file:line: dotted.path: message and exits 2.
+    file:line: dotted.path: message and exits 2 (with --json too: nothing
+    is printed on stdout then).
+
+    \b
+    Examples:
+      formation validate paper
+      formation validate scenarios/v-formation.yaml --set time.dt=0.05 --json
     """
-    click.echo(summary(load(scenario, overrides)))
+    loaded = load(scenario, overrides)
+    if as_json:
+        echo_json(document(loaded))
+    else:
+        click.echo(summary(loaded))
+
+
+def document(scenario) -> dict:
+    """What :func:`summary` says, as plain data (``formation validate --json``)."""
+    model = scenario.model
+    return {"source": scenario.source, "valid": True, "name": scenario.name,
+            "agents": scenario.agents, "dim": int(model.initial_positions.shape[-1]),
+            "design_variables": list(scenario.design.names), "terms": list(model.terms),
+            "schedule": model.schedule.display_name(), "modes": list(scenario.modes),
+            "metrics": [m.result_name for m in model.all_metrics],
+            "objective": scenario.objective.metric,
+            "references": [ref["label"] for ref in scenario.references],
+            "uncertainty": scenario.uncertainty is not None}
 
 
 def summary(scenario) -> str:

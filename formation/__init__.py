@@ -6,6 +6,9 @@ The public API::
     scenario = formation.load_scenario("paper")          # a file or a bundled name
     result = formation.simulate(scenario, design=[[20, 30, 50, 20, 30, 50]])
     result.settling_time, result.feasible, result.min_agent_distance
+    robust = formation.evaluate(scenario, [24.08, 0.0021, 66.29, 16.83, 22.04, 50.8],
+                                draws=256, seed=99)    # over the uncertainty section's draws
+    robust.summary()                                    # mean, p95, worst, CVaR, failure rate
 
 Names are imported on first use, so ``import formation`` (and ``formation
 --help``) stays fast.
@@ -21,6 +24,17 @@ _EXPORTS = {
     "Scenario": "formation.scenario",
     "simulate": "formation.api",
     "SimulationResult": "formation.api",
+    "evaluate": "formation.robust",
+    "RobustResult": "formation.robust",
+    "RobustSpec": "formation.robust",
+    "Statistic": "formation.robust",
+    "parse_statistic": "formation.robust",
+    "make_executor": "formation.executors",
+    "optimize": "formation.studies",
+    "compare": "formation.studies",
+    "open_run": "formation.studies",
+    "StudyReport": "formation.studies",
+    "RunRecord": "formation.studies",
     "FormationError": "formation.errors",
     "ScenarioError": "formation.errors",
     "PluginError": "formation.errors",

@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 
 from .engine import Outcome, Trace, run
+from .errors import FormationTypeError
 from .scenario import Scenario
 
 
@@ -84,7 +85,8 @@ def _scalar(value) -> float | None:
     return None if np.isnan(value) else value
 
 
-def simulate(scenario: Scenario, design=None, record: bool = False) -> SimulationResult:
+def simulate(scenario: Scenario, design=None, record: bool = False,
+             executor=None) -> SimulationResult:
     """Simulate one or many design vectors on a scenario in one batched pass.
 
     Parameters
@@ -95,6 +97,9 @@ def simulate(scenario: Scenario, design=None, record: bool = False) -> Simulatio
         Raw design vectors; ``None`` simulates the scenario's initial point.
     record : bool
         Keep the trajectories (``result.traces``).
+    executor : Executor, optional
+        Where to run the batch (:mod:`formation.executors`; default: this
+        process). Results do not depend on it. Not with ``record``.
 
     Returns
     -------
@@ -105,8 +110,15 @@ def simulate(scenario: Scenario, design=None, record: bool = False) -> Simulatio
     DesignError
         Wrong number of values, or a value outside its parameter's domain.
     """
+    if not isinstance(record, bool):
+        raise FormationTypeError(f"record: expected True or False, got {record!r}")
     batch = scenario.design.as_batch(design)
-    outcome: Outcome = run(scenario.model, scenario.candidate_params(batch), record=record)
+    if executor is not None and not record:
+        from .executors import job_for
+
+        outcome: Outcome = executor.run([job_for(scenario, batch)])[0]
+    else:
+        outcome = run(scenario.model, scenario.candidate_params(batch), record=record)
     feasible = np.array([f is None for f in outcome.failure])
     units = {m.result_name: m.unit for m in scenario.model.all_metrics}
     return SimulationResult(batch, outcome.metrics, feasible, outcome.failure, outcome.settled,

@@ -15,8 +15,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import DesignError
+from .errors import DesignError, FormationTypeError
 from .params import Param
+
+
+class DesignTypeError(DesignError, FormationTypeError):
+    """A design that is not an array of real numbers."""
 
 
 @dataclass(frozen=True)
@@ -90,7 +94,7 @@ class DesignMap:
     """
 
     def __init__(self, variables: list[DesignVariable]):
-        self.variables = list(variables)
+        self.variables = tuple(variables)  # read-only: a scenario's design does not change
 
     def __len__(self) -> int:
         return len(self.variables)
@@ -134,10 +138,18 @@ class DesignMap:
         """
         if design is None:
             return self.initial[None, :]
-        array = np.array(design, dtype=np.float64)
+        try:
+            given = np.asarray(design)
+        except ValueError:    # ragged lists
+            raise DesignError(f"design: expected {len(self)} numbers per vector "
+                              f"({', '.join(self.names)})") from None
+        if given.dtype.kind not in "iuf":  # strings, complex, objects, booleans are not designs
+            raise DesignTypeError(f"design: expected real numbers (an integer or float array), "
+                                  f"got an array of dtype {given.dtype}")
+        array = np.array(given, dtype=np.float64)
         if array.ndim == 1:
             array = array[None, :]
-        if array.ndim != 2 or array.shape[1] != len(self):
+        if array.ndim != 2 or array.shape[1] != len(self) or len(array) == 0:
             raise DesignError(f"design: expected {len(self)} values per vector "
                               f"({', '.join(self.names)}), got shape {np.shape(design)}")
         if not np.all(np.isfinite(array)):

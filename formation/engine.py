@@ -31,6 +31,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .errors import FormationError, PluginFailure
 from .interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, Leader, Limits,
                          Metric, Obstacle, SettlingMetric, StepContext)
 
@@ -169,17 +170,22 @@ def _broadcast_initial(values: np.ndarray, batch: int) -> np.ndarray:
 class _Run:
     """Mutable state of one batched run; an implementation detail of :func:`run`."""
 
-    def __init__(self, model: Model, params: CandidateParams, record: bool):
+    def __init__(self, model: Model, params: CandidateParams, record: bool, blame: "_Blame"):
         self.model = model
         self.params = params
+        self.blame = blame
         batch = params.batch
         self.alive = np.arange(batch)
         self.positions = _broadcast_initial(model.initial_positions, batch)
         self.velocities = _broadcast_initial(model.initial_velocities, batch)
         self.acceleration = np.zeros_like(self.positions)
         self.saturated = np.zeros(self.positions.shape[:2], dtype=bool)
+        blame("controller.schedule", "schedules", model.schedule)
         self.schedule_state = model.schedule.init_state(batch)
-        self.metric_states = [m.init_state(batch) for m in model.all_metrics]
+        self.metric_states = []
+        for place, metric in _metric_places(model):
+            blame(place, "metrics", metric)
+            self.metric_states.append(metric.init_state(batch))
         self.passed = np.zeros(len(model.obstacles), dtype=bool)
         self.radii = np.array([o.radius for o in model.obstacles], dtype=np.float64)
         self.final_metrics = {m.result_name: np.full(batch, np.nan) for m in model.all_metrics}
@@ -193,18 +199,23 @@ class _Run:
     def context(self, step: int, positions: np.ndarray, velocities: np.ndarray) -> StepContext:
         model, batch = self.model, positions.shape[0]
         t = step * model.dt
+        self.blame("leader", "leaders", model.leader)
         leader_r, leader_v = model.leader.state(t, 1)
         leader_r = np.broadcast_to(leader_r, (batch, leader_r.shape[-1]))
         leader_v = np.broadcast_to(leader_v, (batch, leader_v.shape[-1]))
         dims = positions.shape
         if model.obstacles:
-            measured = [o.measure(positions) for o in model.obstacles]
+            measured, leader_distances = [], []
+            for i, obstacle in enumerate(model.obstacles):
+                self.blame(f"obstacles[{i}]", "obstacles", obstacle)
+                measured.append(obstacle.measure(positions))
+                leader_distances.append(obstacle.measure(leader_r[:1, None, :])[0][0, 0])
             distance = np.stack([m[0] for m in measured], axis=1)
             direction = np.stack([m[1] for m in measured], axis=1)
-            leader_distance = np.min([o.measure(leader_r[:1, None, :])[0][0, 0]
-                                      for o in model.obstacles])
+            leader_distance = np.min(leader_distances)
             for i, obstacle in enumerate(model.obstacles):
                 if not self.passed[i]:
+                    self.blame(f"obstacles[{i}]", "obstacles", obstacle)
                     self.passed[i] = bool(obstacle.passed(leader_r[:1], leader_v[:1])[0])
         else:
             distance = np.zeros((batch, 0, dims[1]))
@@ -217,6 +228,7 @@ class _Run:
     def control(self, ctx: StepContext) -> None:
         """Choose the mode and the limited command for ``ctx``; stores both on it."""
         model = self.model
+        self.blame("controller.schedule", "schedules", model.schedule)
         mode = model.schedule.select(ctx, self.params.for_component("schedule"), self.schedule_state)
         ctx.mode = mode          # terms may read the mode just chosen (see StepContext.mode)
         rows = np.arange(ctx.batch)
@@ -225,15 +237,22 @@ class _Run:
             term_params = dict(self.params.for_component(f"terms.{term_id}"))
             for gain, table in self.params.gains.get(term_id, {}).items():
                 term_params[gain] = table[rows, mode]
+            self.blame(f"controller.terms.{term_id}", "terms", term)
             contribution = term.acceleration(ctx, term_params)
+            _check_shape(contribution, ctx.positions.shape, "acceleration")
             total = contribution if total is None else total + contribution
         if total is None:
             total = np.zeros_like(ctx.positions)
+        self.blame("limits", "limits", model.limits)
         ctx.acceleration, ctx.saturated = model.limits.limit(total, ctx.velocities)
 
     def propagate(self, positions, velocities, acceleration):
         model = self.model
+        self.blame("dynamics", "dynamics", model.dynamics)
         positions, velocities = model.dynamics.step(positions, velocities, acceleration, model.dt)
+        _check_shape(positions, acceleration.shape, "positions")
+        _check_shape(velocities, acceleration.shape, "velocities")
+        self.blame("limits", "limits", model.limits)
         return positions, model.limits.limit_speed(velocities)
 
     def observe(self, ctx: StepContext) -> np.ndarray:
@@ -241,12 +260,15 @@ class _Run:
         model = self.model
         reason = np.full(ctx.batch, -1)
         for i, check in enumerate(model.checks):
+            self.blame(f"checks[{i}]", "checks", check)
             hit = check.failed(ctx) & (reason < 0)
             reason[hit] = i
-        for metric, state in zip(model.all_metrics, self.metric_states):
+        for (place, metric), state in zip(_metric_places(model), self.metric_states):
+            self.blame(place, "metrics", metric)
             metric.update(ctx, self.params.for_component(f"metrics.{metric.result_name}"),
                           state, model.dt)
         failed = reason >= 0
+        self.blame("settling", "metrics", model.settling)
         settled = model.settling.done(self.metric_states[0]) & ~failed
         finished = failed | settled
         if model.settling_cap is not None:
@@ -270,8 +292,10 @@ class _Run:
 
     def store_metrics(self, mask: np.ndarray) -> None:
         index = self.alive[mask]
-        for metric, state in zip(self.model.all_metrics, self.metric_states):
+        for (place, metric), state in zip(_metric_places(self.model), self.metric_states):
+            self.blame(place, "metrics", metric)
             self.final_metrics[metric.result_name][index] = metric.value(state)[mask]
+        self.blame("settling", "metrics", self.model.settling)
         self.partial[index] = self.model.settling.partial(self.metric_states[0])[mask]
 
     def finish_at_horizon(self) -> None:
@@ -293,7 +317,7 @@ class _Run:
 
 
 def run(model: Model, params: CandidateParams, record: bool = False,
-        engine: str = "auto") -> Outcome:
+        engine: str = "auto", threads: int | None = None) -> Outcome:
     """Simulate every candidate of ``params`` on ``model``.
 
     Parameters
@@ -310,6 +334,8 @@ def run(model: Model, params: CandidateParams, record: bool = False,
         variable ``FORMATION_ENGINE`` is not ``numpy``; else this numpy path.
         ``fast``: the compiled path or a ``ValueError`` naming what has no
         kernel. ``numpy``: always this path.
+    threads : int, optional
+        Threads of the compiled path (default: all); results do not depend on it.
 
     Returns
     -------
@@ -328,9 +354,26 @@ def run(model: Model, params: CandidateParams, record: bool = False,
         from . import fast
 
         if engine == "fast" or fast.supports(model):
-            return fast.run(model, params)  # raises ValueError naming a component without a kernel
+            return fast.run(model, params, threads)  # raises ValueError naming a component without a kernel
     # --- end of fast-path dispatch ----------------------------------------------
-    state = _Run(model, params, record)
+    blame = _Blame()
+    try:
+        return _run_numpy(model, params, record, blame)
+    except FormationError:
+        raise
+    except Exception as exc:
+        failure = blame.failure(exc)
+        if failure is None:
+            raise
+        raise failure from exc
+
+
+def _run_numpy(model: Model, params: CandidateParams, record: bool, blame: "_Blame") -> Outcome:
+    if record:
+        from .scenario import check_trace_size
+
+        check_trace_size(model, params.batch)
+    state = _Run(model, params, record, blame)
     step_fn = _paper_step if model.order == "paper" else _standard_step
     ctx = state.context(0, state.positions, state.velocities)
     if model.order == "paper":
@@ -345,6 +388,7 @@ def run(model: Model, params: CandidateParams, record: bool = False,
         if len(state.alive) == 0:
             break
     state.finish_at_horizon()
+    blame("settling", "metrics", model.settling)
     traces = _assemble(model, state.record, params.batch) if record else None
     return Outcome(state.final_metrics, state.settled, state.failure, state.steps, state.partial,
                    traces)
@@ -384,3 +428,46 @@ def _assemble(model: Model, record: list, batch: int) -> list[Trace]:
             mode=pick("mode").astype(int),
             error=model.settling.error(positions, velocities, leader_r, leader_v)))
     return traces
+
+
+def _metric_places(model: Model):
+    """``(YAML place, metric)`` of every metric, the settling metric first."""
+    return [("settling", model.settling), *((f"metrics[{i}]", m) for i, m in enumerate(model.metrics))]
+
+
+def _check_shape(array, expected: tuple, what: str) -> None:
+    shape = getattr(array, "shape", None)
+    if shape != expected:
+        raise ValueError(f"returned {what} of shape {shape}, expected {expected} (B, A, D)")
+
+
+class _Blame:
+    """The plug-in the numpy path is calling, so that its exception can name it.
+
+    Set before every call of a component (an attribute write: cheap on the
+    hot path); :meth:`failure` turns an exception raised inside the call
+    into a :class:`PluginFailure` naming the YAML place, the plug-in and its
+    distribution.
+    """
+
+    def __init__(self):
+        self.place, self.group, self.component = "", "", None
+
+    def __call__(self, place: str, group: str, component) -> None:
+        self.place, self.group, self.component = place, group, component
+
+    def failure(self, exc: Exception) -> PluginFailure | None:
+        if self.component is None:
+            return None
+        name = getattr(self.component, "name", "") or type(self.component).__name__
+        what = f"{type(exc).__name__}: {exc}".splitlines()[0]
+        return PluginFailure(self.place, name, _distribution(self.group, name), what)
+
+
+def _distribution(group: str, name: str) -> str:
+    from .registry import registry
+
+    for entry in registry().entries(group):
+        if entry.name == name:
+            return entry.distribution
+    return "an unregistered class"

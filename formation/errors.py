@@ -7,12 +7,19 @@ one line: ``file:line: dotted.path: what was expected``.
 
 from __future__ import annotations
 
+import signal
+
 
 class FormationError(Exception):
-    """Base class of every error the toolkit reports to a user."""
+    """Base class of every error the toolkit reports to a user.
+
+    Each concrete error also derives from ``ValueError`` (bad values) or
+    ``RuntimeError`` (a plug-in's failure), so ``except ValueError`` catches
+    bad input given through the API.
+    """
 
 
-class ScenarioError(FormationError):
+class ScenarioError(FormationError, ValueError):
     """A scenario file, field or override is invalid.
 
     Parameters
@@ -43,9 +50,69 @@ class ScenarioError(FormationError):
         return f"{where}: {self.message}"
 
 
-class PluginError(FormationError):
+class FormationTypeError(FormationError, TypeError):
+    """A value of the wrong type given through the Python API (``load_scenario(123)``)."""
+
+
+class PluginError(FormationError, ValueError):
     """A plug-in is unknown, broken, claimed twice, or its parameters are invalid."""
 
 
-class DesignError(FormationError):
+class DesignError(FormationError, ValueError):
     """A design vector has the wrong size or lies outside its bounds."""
+
+
+class PluginFailure(FormationError, RuntimeError):
+    """A plug-in raised, or returned an array of the wrong shape, while simulating.
+
+    Not bad input: the CLI reports it as one line and exits 1 (``--debug``
+    shows the traceback, which is chained from the plug-in's exception).
+
+    Parameters
+    ----------
+    place : str
+        Where the component sits in the scenario (``controller.terms.swirl``).
+    plugin : str
+        Its ``kind:``.
+    distribution : str
+        The installed distribution that registered it.
+    what : str
+        ``ExceptionType: message`` of what went wrong.
+    """
+
+    def __init__(self, place: str, plugin: str, distribution: str, what: str):
+        self.place, self.plugin, self.distribution, self.what = place, plugin, distribution, what
+        super().__init__(f"{place} ({plugin} from {distribution}): {what}")
+
+
+SIGNAL_NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
+
+
+class StudyInterrupted(BaseException):
+    """SIGINT or SIGTERM stopped a study at a batch boundary.
+
+    A ``BaseException``, like ``KeyboardInterrupt``, so that no optimiser's
+    ``except Exception`` swallows it. The CLI exits ``128 + signum``.
+
+    Attributes
+    ----------
+    signum : int
+    result : OptimisationResult or None
+        The best so far (set once the study has stopped).
+    out : Path or None
+        The run directory, where result.json and best.yaml were written.
+    """
+
+    def __init__(self, signum: int):
+        super().__init__(SIGNAL_NAMES.get(signum, f"signal {signum}"))
+        self.signum = signum
+        self.result = None
+        self.out = None
+
+    @property
+    def name(self) -> str:
+        return SIGNAL_NAMES.get(self.signum, f"signal {self.signum}")
+
+    @property
+    def exit_code(self) -> int:
+        return 128 + self.signum

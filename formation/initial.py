@@ -88,13 +88,24 @@ def _generate(where: Where, node, count, dim, leader_r, leader_v):
     return leader_r + offsets, velocities
 
 
+DRAW_WORK = 4_000_000
+"""Pairwise distances computed at most while drawing a random disc (well under a second)."""
+
+
 def _random_disc(where, gen, path, rng, count, dim, radius, separation, tries=10_000):
+    tries = max(1, min(tries, DRAW_WORK // (count * count)))
+    # circles of diameter `separation` round each agent must fit in the disc grown by half of it
+    if count > 1 and count * (separation / 2) ** 2 > (radius + separation / 2) ** 2:
+        raise where.error(gen, "min_separation", f"{path}.min_separation",
+                          f"{count} agents {separation:g} m apart cannot fit in a disc of radius "
+                          f"{radius:g} m; expected a smaller separation or a larger radius")
     for _ in range(tries):
         angle = rng.uniform(0.0, 2.0 * np.pi, count)
         rho = radius * np.sqrt(rng.uniform(0.0, 1.0, count))
         offsets = np.zeros((count, dim))
         offsets[:, 0], offsets[:, 1] = rho * np.cos(angle), rho * np.sin(angle)
-        gaps = np.linalg.norm(offsets[:, None] - offsets[None], axis=-1) + np.eye(count) * np.inf
+        gaps = np.linalg.norm(offsets[:, None] - offsets[None], axis=-1)
+        np.fill_diagonal(gaps, np.inf)
         if gaps.min() >= separation:
             return offsets
     raise where.error(gen, "min_separation", f"{path}.min_separation",

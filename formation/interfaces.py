@@ -201,6 +201,12 @@ class Dynamics(Component, ABC):
 
     Must not know controllers, obstacles or the leader: it maps state and a
     zero-order-held input to the next state.
+
+    A subclass implements :meth:`step` (what the engine runs) and, for the
+    stability analysis (``formation analyze``, the stability pre-filter),
+    :meth:`derivative`: the continuous-time model that :meth:`step`
+    discretises. :meth:`derivative_jacobian` is optional (the analysis
+    differentiates :meth:`derivative` numerically without it).
     """
 
     @abstractmethod
@@ -219,6 +225,45 @@ class Dynamics(Component, ABC):
         positions, velocities : ndarray, shape (B, A, D)
             New arrays; the inputs are left untouched.
         """
+
+    def derivative(self, positions: np.ndarray, velocities: np.ndarray,
+                   acceleration: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Continuous-time right-hand side: the model :meth:`step` integrates.
+
+        The analysis linearises this (and its Jacobian) round the formation's
+        equilibrium; the sampled-loop verdict uses :meth:`step` itself. The
+        default raises ``NotImplementedError``: the engine does not need it,
+        the analysis does.
+
+        Parameters
+        ----------
+        positions, velocities, acceleration : ndarray, shape (B, A, D)
+            State and the commanded (limited) acceleration, m, m/s, m/s^2.
+
+        Returns
+        -------
+        dr_dt, dv_dt : ndarray, shape (B, A, D)
+            Time derivatives of positions (m/s) and velocities (m/s^2).
+        """
+        raise NotImplementedError(f"dynamics {self.display_name()} defines no derivative(): the "
+                                  f"stability analysis needs its continuous-time model")
+
+    def derivative_jacobian(self, positions: np.ndarray, velocities: np.ndarray,
+                            acceleration: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Optional analytic derivative of :meth:`derivative` (used by ``formation.analysis``).
+
+        With ``n = A * D`` and each candidate's state flattened as
+        ``x = [positions.reshape(n), velocities.reshape(n)]`` (row-major over
+        agents then axes) and its input as ``u = acceleration.reshape(n)``.
+
+        Returns
+        -------
+        (d_state, d_input) : tuple of ndarray, shapes (B, 2n, 2n) and (B, 2n, n), or None
+            ``d_state[b] = d [dr/dt, dv/dt] / d x``, ``d_input[b] = d [dr/dt, dv/dt] / d u``.
+            ``None`` (the default): the analysis uses central differences of
+            :meth:`derivative` instead.
+        """
+        return None
 
 
 class ControllerTerm(Component, ABC):
@@ -248,6 +293,34 @@ class ControllerTerm(Component, ABC):
             analysis differentiates :meth:`acceleration` numerically instead.
             A term may return ``None`` for a context it cannot differentiate
             (a geometry it does not know) and arrays otherwise.
+        """
+        return None
+
+    def ring_acceleration(self, radius: np.ndarray, agents: int, params: Params) -> np.ndarray | None:
+        """Optional closed form: this term's outward push on a regular ring round the leader.
+
+        The ring: ``agents`` agents evenly spaced on a circle of ``radius``
+        round the leader, all moving with the leader's velocity, no obstacle
+        in play. A term implements this when, on such a ring, its
+        contribution on every agent is the same radial push (no tangential
+        part), so that the ring stays a candidate equilibrium. The analysis
+        reports the radius at which the terms' pushes balance beside the
+        equilibrium it solves for; a scenario with one term returning
+        ``None`` gets no closed form (its equilibrium is still solved).
+
+        Parameters
+        ----------
+        radius : ndarray, shape (B,)
+            Ring radius, m.
+        agents : int
+        params : mapping of str to ndarray (B,)
+            The term's tunables and gains, as :meth:`acceleration` receives them.
+
+        Returns
+        -------
+        ndarray, shape (B,), or None
+            Outward radial acceleration, m/s^2 (negative pulls inward);
+            ``None`` (the default) when the term has no such closed form.
         """
         return None
 

@@ -3,7 +3,7 @@
 Example::
 
     objective:
-      metric: settling_time     # any metric's result name
+      metric: settling_time     # any metric's result name (or an alias, formation.metric_names)
       failure: penalty          # penalty (as the paper: a failed run scores `penalty`)
                                 # or constraint (failures and margins become g(x) <= 0)
       penalty: 1.0e10
@@ -11,6 +11,12 @@ Example::
       constraints:              # extra margins, g = floor - metric (min) or metric - ceiling (max)
         - {metric: min_obstacle_distance, min: 3.0}
       objectives: [settling_time, min_obstacle_distance]   # for `formation pareto`
+      robust:                   # optional: a statistic over the uncertainty section's draws
+        statistic: worst        # worst | mean | quantile:0.95 | cvar:0.1
+        draws: 64               # null: the uncertainty section's
+        seed: null
+        max_failure_rate: 0.0   # share of draws that may fail
+        race: true              # worst: skip a candidate's draws once it cannot be the best
 
 In penalty mode a run outside a constraint's bound scores the penalty too.
 """
@@ -20,6 +26,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .params import REQUIRED, Param
+from .robust import RobustError, RobustSpec, parse_statistic
 from .validate import Where
 
 FIELDS = (
@@ -30,6 +37,18 @@ FIELDS = (
     Param("penalty", "-", "objective of a failed run (penalty mode)", 1e10),
     Param("cap", "s", "stop a candidate once its settling time reaches this (null: never)", None,
           lower=0.0, lower_open=True, optional=True),
+)
+ROBUST_FIELDS = (
+    Param("statistic", "-", "worst, mean, quantile:Q or cvar:A of the metric over the draws",
+          "worst", kind="str"),
+    Param("draws", "-", "number of draws (null: the uncertainty section's)", None, kind="int",
+          lower=1, upper=1_000_000, optional=True),
+    Param("seed", "-", "seed of the draws (null: the uncertainty section's)", None, kind="int",
+          lower=0, upper=2**63 - 1, optional=True),
+    Param("max_failure_rate", "-", "largest share of draws that may fail", 0.0, lower=0.0,
+          upper=1.0),
+    Param("race", "-", "worst: skip a candidate's remaining draws once it cannot be the best",
+          True, kind="bool"),
 )
 BOUND_METRIC = Param("metric", "-", "result name of the constrained metric", REQUIRED, kind="str")
 BOUND_MIN = Param("min", "-", "the metric must be at least this", None, optional=True)
@@ -55,6 +74,13 @@ class ObjectiveSpec:
     cap: float | None = None
     constraints: tuple[Bound, ...] = field(default_factory=tuple)
     objectives: tuple[str, ...] = ("settling_time", "min_obstacle_distance")
+    robust: RobustSpec | None = None
+
+    def identity(self) -> dict:
+        """What defines the problem, as plain data (a run directory's identity)."""
+        return {"metric": self.metric, "failure": self.failure, "penalty": self.penalty,
+                "cap": self.cap, "constraints": [[b.metric, b.min, b.max] for b in self.constraints],
+                "robust": None if self.robust is None else self.robust.as_dict()}
 
 
 def parse_objective(w: Where, tree, metric_names) -> ObjectiveSpec:
@@ -62,13 +88,14 @@ def parse_objective(w: Where, tree, metric_names) -> ObjectiveSpec:
     node = w.mapping(tree, "objective", "objective", required=False)
     if node is None:
         return ObjectiveSpec()
-    w.keys(node, "objective", [p.name for p in FIELDS] + ["constraints", "objectives"])
+    w.keys(node, "objective", [p.name for p in FIELDS] + ["constraints", "objectives", "robust"])
     values = {p.name: w.field(node, p, "objective") for p in FIELDS}
-    _known_metric(w, node, "metric", "objective.metric", values["metric"], metric_names)
+    values["metric"] = _known_metric(w, node, "metric", "objective.metric", values["metric"],
+                                     metric_names)
     bounds = []
     for i, item, path in w.records(node, "constraints", "objective.constraints", ["metric", "min", "max"]):
-        name = w.field(item, BOUND_METRIC, path)
-        _known_metric(w, item, "metric", f"{path}.metric", name, metric_names)
+        name = _known_metric(w, item, "metric", f"{path}.metric", w.field(item, BOUND_METRIC, path),
+                             metric_names)
         low, high = w.field(item, BOUND_MIN, path), w.field(item, BOUND_MAX, path)
         if low is None and high is None:
             raise w.error(node["constraints"], i, path, "expected min or max (or both)")
@@ -76,18 +103,36 @@ def parse_objective(w: Where, tree, metric_names) -> ObjectiveSpec:
     names = w.sequence(node, "objectives", "objective.objectives", required=False)
     objectives = ObjectiveSpec.objectives
     if names is not None:
-        for i, name in enumerate(names):
-            _known_metric(w, names, i, f"objective.objectives[{i}]", name, metric_names)
+        names = [_known_metric(w, names, i, f"objective.objectives[{i}]", name, metric_names)
+                 for i, name in enumerate(names)]
         if len(set(names)) < 2:
             raise w.error(node, "objectives", "objective.objectives",
                           "expected at least two different metrics")
         objectives = tuple(names)
-    return ObjectiveSpec(constraints=tuple(bounds), objectives=objectives, **values)
+    return ObjectiveSpec(constraints=tuple(bounds), objectives=objectives,
+                         robust=_robust(w, node), **values)
 
 
-def _known_metric(w, node, key, path, name, metric_names) -> None:
-    if name not in metric_names:
-        from .registry import suggest
+def _robust(w: Where, node) -> RobustSpec | None:
+    section = w.mapping(node, "robust", "objective.robust", required=False)
+    if section is None:
+        return None
+    path = "objective.robust"
+    w.keys(section, path, [p.name for p in ROBUST_FIELDS])
+    values = {p.name: w.field(section, p, path) for p in ROBUST_FIELDS}
+    try:
+        values["statistic"] = parse_statistic(values["statistic"], f"{path}.statistic")
+    except RobustError as exc:
+        raise w.error(section, "statistic", f"{path}.statistic",
+                      str(exc).partition(": ")[2]) from None
+    return RobustSpec(**values)
 
-        raise w.error(node, key, path, f"unknown metric {name!r}{suggest(name, metric_names)}; "
-                      f"this scenario computes: {', '.join(metric_names)}")
+
+def _known_metric(w, node, key, path, name, metric_names) -> str:
+    """The result name of metric ``name`` (an alias allowed, :mod:`formation.metric_names`)."""
+    from .metric_names import resolve, unknown
+
+    metric = resolve(name, metric_names)
+    if metric is None:
+        raise w.error(node, key, path, unknown(name, metric_names))
+    return metric

@@ -55,6 +55,10 @@ class Optimiser(Component, ABC):
         """
 
 
+MAX_POPULATION = 100_000
+"""Upper bound of every population and batch size an optimiser declares: one batch of this
+many candidates already holds hundreds of MB of per-candidate state; more is a typo."""
+
 LOCAL_PARAMS = (Param("starts", "-", "number of starting points, the initial point first, then "
                       "seeded uniform draws (null: start again after each convergence until the "
                       "budget is spent)", None, kind="int", lower=1, optional=True),)

@@ -34,7 +34,8 @@ def _parse_overrides(overrides) -> list[tuple[str, Any]]:
     return out
 
 
-def _split_path(path: str) -> list:
+def split_path(path: str) -> list:
+    """``"obstacles[0].radius"`` -> ``["obstacles", 0, "radius"]``."""
     parts: list = []
     for chunk in path.replace("]", "").replace("[", ".").split("."):
         if chunk == "":
@@ -44,7 +45,7 @@ def _split_path(path: str) -> list:
 
 
 def _apply_override(tree: LocatedDict, path: str, value: Any) -> None:
-    parts = _split_path(path)
+    parts = split_path(path)
     node: Any = tree
     origin = "--set"
     for depth, part in enumerate(parts[:-1]):

@@ -146,7 +146,11 @@ class Param:
                 raise ValueError(f"expected {self.expected()}, got {value!r}")
             value = int(value)
         else:
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:  # an integer beyond the float range
+                raise ValueError(f"expected {self.expected()}, got an integer of {len(str(value))} "
+                                 f"digits") from None
         if not math.isfinite(value):
             raise ValueError(f"expected {self.expected()} (finite), got {value!r}")
         too_low = value <= self.lower if self.lower_open else value < self.lower

@@ -11,7 +11,6 @@ or scipy: optimiser plug-ins adapt it.
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 import time
 from dataclasses import dataclass, field
@@ -103,6 +102,8 @@ class Problem:
         Evaluations already made (``tuple(x) -> row`` from a previous run):
         returned without simulating, so an interrupted deterministic run
         resumes where it stopped. They count towards the budget.
+    executor : Executor, optional
+        Where batches run (:mod:`formation.executors`; default: this process).
     prefilter : object, optional
         Anything with ``unstable(X) -> (B,) bool`` and ``reason`` (for example
         :class:`formation.analysis.prefilter.StabilityPrefilter`): designs it
@@ -116,19 +117,25 @@ class Problem:
     listeners: list = field(default_factory=list)
     cache: dict = field(default_factory=dict)
     prefilter: object = None
+    executor: object = None
 
     def __post_init__(self):
         if self.spec is None:
             self.spec = self.scenario.objective
         if self.spec.cap is not None:  # a censored copy: the caller's scenario is left as it was
-            self.scenario = copy.copy(self.scenario)
-            self.scenario.model = dataclasses.replace(self.scenario.model, settling_cap=self.spec.cap)
+            self.scenario = self.scenario.with_model(
+                dataclasses.replace(self.scenario.model, settling_cap=self.spec.cap))
         model = self.scenario.model
         self._sense = {m.result_name: m.sense for m in model.all_metrics}
         self.evaluations = 0
         self.rejected = 0    # designs the prefilter kept from simulation
         self.best = Best()
         self.history: list[float] = []   # best objective after each evaluation
+        self.robust = None
+        if self.spec.robust is not None:
+            from .robust_problem import RobustEvaluator
+
+            self.robust = RobustEvaluator(self.scenario, self.spec, self.executor)
 
     # -- the design space ----------------------------------------------------
     @property
@@ -156,8 +163,17 @@ class Problem:
         return self.spec.failure == "constraint"
 
     @property
+    def metric_names(self) -> list[str]:
+        """Keys of ``Evaluation.metrics``: every metric (over the draws, for a robust problem)."""
+        if self.robust is not None:
+            return self.robust.metric_names
+        return [m.result_name for m in self.scenario.model.all_metrics]
+
+    @property
     def constraint_names(self) -> list[str]:
         """One name per column of ``Evaluation.constraints`` (empty in penalty mode)."""
+        if self.robust is not None:
+            return self.robust.constraint_names
         if not self.constrained:
             return []
         names = [f"{c.reason} margin" if c.margin is not None else c.reason
@@ -218,8 +234,11 @@ class Problem:
         return _concat([parts[i] for i in range(len(design))])
 
     def _simulate(self, design: np.ndarray) -> Evaluation:
+        if self.robust is not None:
+            incumbent = self.best.objective if self.best.feasible else None
+            return self.robust.evaluate(design, incumbent)
         start = time.perf_counter()
-        result = simulate(self.scenario, design)
+        result = simulate(self.scenario, design, executor=self.executor)
         elapsed = time.perf_counter() - start
         metrics = dict(result.metrics)
         bounds = self._bound_columns(result)
@@ -232,7 +251,7 @@ class Problem:
 
     def _rejected(self, x: np.ndarray) -> Evaluation:
         """The record of a design the prefilter rejected: failed, every constraint violated."""
-        names = [m.result_name for m in self.scenario.model.all_metrics]
+        names = self.metric_names
         width = len(self.constraint_names)
         return Evaluation(x[None, :].copy(), np.array([self.spec.penalty]), np.ones((1, width)),
                           np.array([False]), [self.prefilter.reason], np.array([False]),

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import copy
 import math
+import os
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -20,19 +21,21 @@ import numpy as np
 from .design import DesignMap, DesignVariable
 from .design_section import parse_design, resolve_design_targets
 from .engine import ORDERS, CandidateParams, Model
-from .errors import ScenarioError
+from .errors import FormationTypeError, ScenarioError
+from .frozen import freeze
 from .initial import build_initial
 from .interfaces import SettlingMetric
 from .objective import parse_objective
 from .overrides import apply_overrides
 from .params import REQUIRED, Param
 from .registry import suggest
+from .uncertainty import inline_samples, parse_uncertainty
 from .validate import Where
-from .yamlio import LocatedDict, load_text
+from .yamlio import LocatedDict, LocatedList, decode, load_text, read_file
 
 SECTIONS = ("name", "description", "time", "agents", "dynamics", "leader", "obstacles",
             "controller", "limits", "checks", "settling", "metrics", "design", "objective",
-            "references")
+            "references", "uncertainty")
 NAME = Param("name", "-", "scenario name", REQUIRED, kind="str")
 DESCRIPTION = Param("description", "-", "what the scenario is for", "", kind="str")
 TIME = (
@@ -41,8 +44,12 @@ TIME = (
     Param("order", "-", "step order: paper (as the published numbers) or standard", "standard",
           kind="str", choices=ORDERS),
 )
+MAX_AGENTS = 1000
+"""Most agents: pairwise arrays grow with agents squared (1000 agents: 16 MB per candidate)."""
+MAX_TRACE_BYTES = 2**30
+"""Largest recorded trace of one run of the engine (steps x agents x batch), 1 GiB."""
 AGENTS = (
-    Param("count", "-", "number of agents", REQUIRED, kind="int", lower=1),
+    Param("count", "-", "number of agents", REQUIRED, kind="int", lower=1, upper=MAX_AGENTS),
     Param("dim", "-", "spatial dimension", 2, kind="int", lower=2, upper=3),
 )
 MAX_STEPS = 100_000_000
@@ -57,6 +64,11 @@ REQUIRED_METRICS = {"min_agent_distance": "min-agent-distance",
 class Scenario:
     """A validated scenario: the built closed loop, its gain table and design map.
 
+    A scenario does not change once built: its containers are read-only
+    (assigning into ``gains`` or ``references`` raises ``TypeError``) and
+    ``tree`` is a fresh copy on every access. A changed scenario comes from
+    :meth:`with_overrides`, which validates it again.
+
     Attributes
     ----------
     name : str
@@ -64,30 +76,83 @@ class Scenario:
         File it was loaded from (or ``<string>``).
     tree : dict
         The scenario as plain data (overrides applied); dumping it as YAML
-        gives a file that loads to the same scenario.
+        gives a file that loads to the same scenario. A new copy on every
+        access: editing it changes nothing (use :meth:`with_overrides`).
     model : Model
         The built components; :func:`formation.simulate` runs it.
     modes : tuple of str
         The gain schedule's modes.
-    gains : dict
-        ``gains[mode][term_id][gain_name]`` -> effective value.
+    gains : FrozenDict
+        ``gains[mode][term_id][gain_name]`` -> effective value, read-only.
     design : DesignMap
     objective : ObjectiveSpec
         What an optimiser minimises and how failures count.
-    references : list of dict
-        Published design vectors and figures (``label``, ``design``, ``published``).
+    references : tuple of FrozenDict
+        Published design vectors and figures (``label``, ``design``, ``published``), read-only.
+    uncertainty : Uncertainty or None
+        Which fields vary between draws, and how (:mod:`formation.uncertainty`).
     """
 
-    def __init__(self, name, source, tree, model, modes, gains, design, objective, references):
+    def __init__(self, name, source, tree, model, modes, gains, design, objective, references,
+                 uncertainty=None):
         self.name = name
         self.source = source
-        self.tree = tree
+        self._tree = _plain(tree)
         self.model = model
-        self.modes = modes
-        self.gains = gains
+        self.modes = tuple(modes)
+        self.gains = freeze(gains)
         self.design = design
         self.objective = objective
-        self.references = references
+        self.references = freeze(references)
+        self.uncertainty = uncertainty
+
+    @property
+    def tree(self) -> dict:
+        """The scenario as plain data: a deep copy, so editing it leaves the scenario as it is."""
+        return copy.deepcopy(self._tree)
+
+    def with_overrides(self, overrides) -> Scenario:
+        """A new scenario: this one's tree with ``overrides`` applied, validated and built again.
+
+        The one way to change a scenario; this one is left as it is.
+
+        Parameters
+        ----------
+        overrides : dict or list of str
+            ``{"time.dt": 0.05, "controller.gains.cruise.obstacle": 20.0}``, or
+            ``["time.dt=0.05", ...]`` as ``--set`` takes them (values parsed as YAML).
+
+        Returns
+        -------
+        Scenario
+
+        Raises
+        ------
+        ScenarioError
+            Naming the dotted path of the first invalid field.
+
+        Examples
+        --------
+        >>> import formation
+        >>> paper = formation.load_scenario("paper")
+        >>> coarse = paper.with_overrides({"time.dt": 0.05})
+        >>> coarse.model.dt, paper.model.dt
+        (0.05, 0.1)
+        """
+        tree = _located(self.tree)  # so an error on an overridden value names --set, not a line
+        apply_overrides(tree, overrides)
+        return build(tree, self.source)
+
+    def with_model(self, model: Model) -> Scenario:
+        """A copy whose built components are ``model`` (not validated again; ``tree`` unchanged).
+
+        For code that swaps a built component (a settling cap, another
+        dynamics) without a scenario file describing it; anything a file can
+        say goes through :meth:`with_overrides` instead.
+        """
+        other = copy.copy(self)
+        other.model = model
+        return other
 
     def __repr__(self) -> str:
         return f"Scenario({self.name!r}, agents={self.agents}, design={self.design.names})"
@@ -124,7 +189,7 @@ class Scenario:
         the file reads true and ``formation simulate`` on it reproduces the run.
         """
         design = self.design.as_batch(design)[0]
-        tree = copy.deepcopy(self.tree)
+        tree = copy.deepcopy(inline_samples(self._tree, self.uncertainty))
         for entry, var, raw in zip(tree.get("design", []), self.design.variables, design):
             entry["initial"] = float(raw)
             _write_target(tree, var, float(raw) * var.scale)
@@ -157,18 +222,25 @@ def bundled_names() -> list[str]:
 
 
 def resolve(path_or_name: str | Path) -> tuple[str, str]:
-    """Source label and YAML text of a file path or a bundled scenario name."""
+    """Source label and YAML text of a file path or a bundled scenario name.
+
+    Files are read by :func:`formation.yamlio.read_file` (regular files only,
+    size limit, UTF-8).
+    """
+    if not isinstance(path_or_name, (str, os.PathLike)):
+        raise FormationTypeError(f"expected a scenario file path or a bundled scenario name, got "
+                                 f"{type(path_or_name).__name__}")
     path = Path(path_or_name)
-    if path.is_file():
-        return str(path), path.read_text(encoding="utf-8")
+    if path.exists() and not path.is_dir():
+        return str(path), read_file(path)
     name = str(path_or_name)
     if name.endswith(".yaml") and not path.exists() and "/" not in name:
         name = name[:-5]
     if "/" not in name and name in bundled_names():
         ref = resources.files("formation.scenarios") / f"{name}.yaml"
-        return f"{name} (bundled)", ref.read_text(encoding="utf-8")
+        return f"{name} (bundled)", decode(ref.read_bytes(), f"{name} (bundled)")
     if path.exists():
-        raise ScenarioError("expected a YAML file, got a directory", source=str(path))
+        read_file(path)  # raises: a directory
     raise ScenarioError(f"no such file, and no bundled scenario of that name"
                         f"{suggest(name, bundled_names())}; bundled: {', '.join(bundled_names())}",
                         source=str(path_or_name))
@@ -198,7 +270,10 @@ def load_scenario(path, overrides=None) -> Scenario:
     return scenario_from_text(text, source, overrides)
 
 
-def scenario_from_text(text: str, source: str = "<string>", overrides=None) -> Scenario:
+def scenario_from_text(text: str | bytes, source: str = "<string>", overrides=None) -> Scenario:
+    """Load, override and validate a scenario given as YAML text or UTF-8 bytes (see :func:`load_scenario`)."""
+    if isinstance(text, (bytes, bytearray)):
+        text = decode(bytes(text), source)
     tree = load_text(text, source)
     if not isinstance(tree, dict):
         raise ScenarioError("expected a mapping of sections at the top level", source=source, line=1)
@@ -237,18 +312,41 @@ def build(tree: LocatedDict, source: str) -> Scenario:
                       "(paper-settling, hold-band-settling or another SettlingMetric)")
     metrics = _metrics(w, tree)
     positions, velocities = build_initial(w, agents, count, dim, leader)
-    steps = int(math.floor(horizon / dt + 1e-9))
-    if steps > MAX_STEPS:
+    ratio = horizon / dt
+    if not ratio <= MAX_STEPS:  # also an overflow to inf (a subnormal dt)
         raise w.error(time_node, "horizon", "time.horizon", f"expected at most {MAX_STEPS:,} steps "
-                      f"(horizon / dt), got {steps:,}")
+                      f"(horizon / dt), got {ratio:.3g} (time.dt = {dt:g})")
+    steps = int(math.floor(ratio + 1e-9))
     model = Model(dynamics, terms, schedule, leader, obstacles, limits, checks, settling, metrics,
                   positions, velocities, dt, steps, order)
     design = parse_design(w, tree, model, schedule.modes)
     resolve_design_targets(w, tree, model, gains, design, schedule.modes)
     objective = parse_objective(w, tree, [m.result_name for m in model.all_metrics])
     references = _references(w, tree, design)
-    return Scenario(name, source, _plain(tree), model, schedule.modes, gains, design, objective,
-                    references)
+    uncertainty = parse_uncertainty(w, tree, {v.sets for v in design.variables})
+    if objective.robust is not None and uncertainty is None:
+        raise w.error(tree["objective"], "robust", "objective.robust", "a robust objective needs "
+                      "an uncertainty section (which fields vary, and how)")
+    return Scenario(name, source, tree, model, schedule.modes, gains, design, objective,
+                    references, uncertainty)
+
+
+def check_trace_size(model, batch: int) -> None:
+    """Refuse a recorded run whose traces would exceed :data:`MAX_TRACE_BYTES`.
+
+    Raises
+    ------
+    ScenarioError
+        With the estimate and the limit.
+    """
+    agents, dim = model.initial_positions.shape[-2:]
+    per_step = agents * dim * 3 + 2 * dim + 2  # positions, velocities, command; leader; time, mode
+    size = 8 * per_step * (model.steps + 1) * batch
+    if size > MAX_TRACE_BYTES:
+        raise ScenarioError(f"recording {batch} run(s) of {model.steps:,} steps x {agents} agents needs "
+                            f"about {size / 2**30:.3g} GiB, above the limit of "
+                            f"{MAX_TRACE_BYTES / 2**30:g} GiB; shorten time.horizon, raise time.dt or "
+                            f"record fewer designs", path="time.horizon")
 
 
 def _check_dim(w: Where, node, path, component, dim) -> None:
@@ -371,6 +469,17 @@ def _references(w: Where, tree, design: DesignMap) -> list[dict]:
                 raise w.error(published, key, f"{path}.published.{key}", f"expected a number, got {value!r}")
         refs.append({"label": label, "design": vector, "published": dict(published)})
     return refs
+
+
+def _located(value: Any) -> Any:
+    """Plain data as the loader's located containers, without lines (overrides then mark theirs)."""
+    if isinstance(value, dict):
+        return LocatedDict((k, _located(v)) for k, v in value.items())
+    if isinstance(value, list):
+        items = LocatedList(_located(v) for v in value)
+        items.lines = [None] * len(items)
+        return items
+    return value
 
 
 def _plain(value: Any) -> Any:

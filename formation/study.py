@@ -1,122 +1,88 @@
-"""Study records: one run directory per optimisation, written as it goes, resumable.
+"""Optimisation studies: one run directory per run, written as it goes, resumable.
 
-A run directory holds
+A run directory (:mod:`formation.rundir`) holds
 
 ``run.json``
-    What was run: scenario source, method and its options, budget, seed.
+    The run's identity: command kind, package version, a digest of the
+    resolved scenario, method and its options, budget, seed, prefilter,
+    objective. Resuming with any of them changed is refused.
 ``scenario.yaml``
     The scenario as resolved (overrides applied).
 ``evaluations.csv``
-    One row per evaluation, appended after every batch (design vector,
-    objective, feasible, failure reason, settled, every metric, constraint
-    values, wall time). Floats are written with ``repr`` so they read back
-    exactly.
+    One row per evaluation, appended after every batch (:mod:`formation.records`).
 ``best.yaml``
     The scenario with the best design written in, ready for
     ``formation simulate``.
 ``result.json``
-    The summary, written last.
+    The summary, written last (by the command), or written here with
+    ``"interrupted"`` set when SIGINT or SIGTERM stopped the run.
+``.lock``
+    While a command writes: its pid and host.
 
 Every file but the CSV is replaced atomically; the CSV only grows, a batch at
 a time. Re-running the same command on the same directory replays the
 recorded evaluations without simulating them (optimisers are deterministic
 for a seed), so an interrupted run resumes where it stopped.
+
+SIGINT (Ctrl-C) and SIGTERM stop a study at the next batch boundary: the
+batch is recorded, best.yaml and result.json are written and
+:class:`StudyInterrupted` is raised (the CLI exits 130 / 143). A second
+signal stops at once.
 """
 
 from __future__ import annotations
 
-import csv
-import json
-import os
+import signal
+import threading
+import time
+from contextlib import contextmanager
 from pathlib import Path
 
-import numpy as np
 import yaml
 
-from .errors import FormationError
 from .optimiser import OptimisationResult, optimise
 from .output import write_json, write_text
-from .problem import Evaluation, Problem
+from .problem import Problem
+from .errors import SIGNAL_NAMES, StudyInterrupted
+from .records import Recorder, columns, load_cache
 from .registry import registry
+from .rundir import RunDirectory, StudyError
+
+__all__ = ["RunDirectory", "Recorder", "StudyError", "StudyInterrupted", "columns", "load_cache",
+           "run_study", "stop_on_signals"]
+
+class _Stop:
+    """The signal received, checked by the problem after every batch."""
+
+    def __init__(self):
+        self.signum: int | None = None
+
+    def __call__(self, problem, evaluation, first) -> None:
+        if self.signum is not None:
+            raise StudyInterrupted(self.signum)
+
+    def handle(self, signum, frame) -> None:
+        if self.signum is not None:  # the second signal: stop now
+            raise StudyInterrupted(signum)
+        self.signum = signum
 
 
-class StudyError(FormationError):
-    """A run directory holds a different run, or its records cannot be read."""
+@contextmanager
+def stop_on_signals():
+    """Catch SIGINT and SIGTERM while the block runs; yields a problem listener that stops at a batch.
 
-
-def columns(problem: Problem, metric_names: list[str]) -> list[str]:
-    return (["evaluation", *problem.names, "objective", "feasible", "failure", "settled",
-             *metric_names, *[f"g: {name}" for name in problem.constraint_names], "wall_time"])
-
-
-class Recorder:
-    """Appends every evaluation of a problem to ``evaluations.csv``.
-
-    Parameters
-    ----------
-    path : Path
-    problem : Problem
-    metric_names : list of str
-    known : set of tuple
-        Designs already in the file (replayed on resume): not written again.
+    Outside the main thread (where signals cannot be caught) the listener never fires.
     """
-
-    def __init__(self, path: Path, problem: Problem, metric_names: list[str], known: set):
-        self.path = path
-        self.metric_names = metric_names
-        self.known = known
-        self.header = columns(problem, metric_names)
-        if not path.exists():
-            with open(path, "w", newline="", encoding="utf-8") as stream:
-                csv.writer(stream).writerow(self.header)
-
-    def __call__(self, problem: Problem, evaluation: Evaluation, first: int) -> None:
-        rows = []
-        for i in range(len(evaluation)):
-            key = tuple(evaluation.design[i])
-            if key in self.known:
-                continue
-            self.known.add(key)
-            rows.append([first + i, *map(repr, evaluation.design[i].tolist()),
-                         repr(float(evaluation.objective[i])), int(evaluation.feasible[i]),
-                         evaluation.failure[i] or "", int(evaluation.settled[i]),
-                         *[repr(float(evaluation.metrics[m][i])) for m in self.metric_names],
-                         *map(repr, evaluation.constraints[i].tolist()),
-                         repr(float(evaluation.wall_time[i]))])
-        if rows:
-            with open(self.path, "a", newline="", encoding="utf-8") as stream:
-                csv.writer(stream).writerows(rows)
-                stream.flush()
-                os.fsync(stream.fileno())
-
-
-def load_cache(path: Path, problem: Problem, metric_names: list[str]) -> dict:
-    """Recorded evaluations of a previous run, ``tuple(x) -> Evaluation`` (one row each)."""
-    if not path.exists():
-        return {}
-    expected = columns(problem, metric_names)
-    cache = {}
-    with open(path, newline="", encoding="utf-8") as stream:
-        reader = csv.reader(stream)
-        header = next(reader, None)
-        if header != expected:
-            raise StudyError(f"{path}: its columns do not match this study; use another --out")
-        for line in reader:
-            if len(line) != len(expected):
-                break  # a row cut short by an interruption: evaluate it again
-            cache[tuple(float(v) for v in line[1:1 + problem.n_var])] = _row(line, problem, metric_names)
-    return cache
-
-
-def _row(line, problem, metric_names) -> Evaluation:
-    n, m, k = problem.n_var, len(metric_names), len(problem.constraint_names)
-    design = np.array([[float(v) for v in line[1:1 + n]]])
-    rest = line[1 + n:]
-    metrics = {name: np.array([float(v)]) for name, v in zip(metric_names, rest[4:4 + m])}
-    constraints = np.array([[float(v) for v in rest[4 + m:4 + m + k]]]).reshape(1, k)
-    return Evaluation(design, np.array([float(rest[0])]), constraints, np.array([rest[1] == "1"]),
-                      [rest[2] or None], np.array([rest[3] == "1"]), metrics,
-                      np.array([float(rest[-1])]))
+    stop = _Stop()
+    if threading.current_thread() is not threading.main_thread():
+        yield stop
+        return
+    previous = {s: signal.signal(s, stop.handle) for s in SIGNAL_NAMES}
+    try:
+        yield stop
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
 
 
 PREFILTERS = ("none", "stability")
@@ -135,7 +101,7 @@ def make_prefilter(name: str, scenario):
 
 def run_study(scenario, method: str, options: dict, budget: int, seed: int,
               out: Path | None = None, listeners=(), prefilter: str = "none",
-              ) -> tuple[OptimisationResult, Problem]:
+              spec=None, executor=None, kind: str = "optimize") -> tuple[OptimisationResult, Problem]:
     """Optimise ``scenario`` with the optimiser plug-in ``method``.
 
     Parameters
@@ -147,44 +113,96 @@ def run_study(scenario, method: str, options: dict, budget: int, seed: int,
         The optimiser's parameters.
     budget, seed : int
     out : Path, optional
-        Run directory (created; resumed if it holds the same run).
+        Run directory (created; resumed if it holds the same run, refused
+        if it holds another one or another process writes it).
     listeners : sequence of callable
         Extra problem listeners (progress display).
     prefilter : {"none", "stability"}
         Reject designs whose linearisation is unstable before simulating them.
+    spec : ObjectiveSpec, optional
+        What to minimise (default: the scenario's objective section); a
+        robust spec minimises a statistic over the scenario's draws.
+    executor : Executor, optional
+        Where batches run; results do not depend on it.
+    kind : {"optimize", "compare"}
+        The command whose run this is (part of the run's identity).
 
     Returns
     -------
     OptimisationResult, Problem
+
+    Raises
+    ------
+    StudyError
+        ``out`` holds another run, is in use, or its records are damaged.
+    StudyInterrupted
+        SIGINT or SIGTERM; the best so far is in its ``result`` (and in
+        ``out``'s result.json and best.yaml).
     """
     optimiser = registry().get("optimisers", method)(**options)
-    problem = Problem(scenario, budget=budget, listeners=list(listeners),
-                      prefilter=make_prefilter(prefilter, scenario))
-    metric_names = [m.result_name for m in scenario.model.all_metrics]
-    if out is not None:
-        out.mkdir(parents=True, exist_ok=True)
+    problem = Problem(scenario, budget=budget, spec=spec, listeners=list(listeners),
+                      prefilter=make_prefilter(prefilter, scenario), executor=executor)
+    run = RunDirectory(out) if out is not None else None
+    if run is not None:
         identity = {"scenario": scenario.source, "method": method, "options": optimiser.get_params(),
-                    "budget": budget, "seed": seed, "prefilter": prefilter}
-        _check_identity(out / "run.json", identity)
-        write_json(out / "run.json", identity)
-        write_text(out / "scenario.yaml", yaml.safe_dump(scenario.tree, sort_keys=False))
-        problem.cache = load_cache(out / "evaluations.csv", problem, metric_names)
-        problem.listeners.insert(0, Recorder(out / "evaluations.csv", problem, metric_names,
-                                             set(problem.cache)))
-    result = optimise(problem, optimiser, seed)
-    if out is not None and result.best_design is not None:
+                    "budget": budget, "seed": seed, "prefilter": prefilter,
+                    "objective": problem.spec.identity()}
+        run.open(kind, identity, scenario.tree)
+    try:
+        if run is not None:
+            metric_names = problem.metric_names
+            problem.cache = load_cache(run.records, problem, metric_names)
+            problem.listeners.insert(0, Recorder(run.records, problem, metric_names, set(problem.cache)))
+        return _optimise(problem, optimiser, seed, scenario, method, out), problem
+    finally:
+        if run is not None:
+            run.unlock()
+
+
+def _optimise(problem, optimiser, seed, scenario, method, out) -> OptimisationResult:
+    """Run the optimiser, stopping at a batch boundary on SIGINT / SIGTERM."""
+    begin = time.perf_counter()
+    with stop_on_signals() as stop:
+        problem.listeners.append(stop)
+        try:
+            result = optimise(problem, optimiser, seed)
+        except StudyInterrupted as interrupted:
+            interrupted.result = _so_far(problem, time.perf_counter() - begin)
+            interrupted.out = out
+            if out is not None:
+                _write_best(out, scenario, interrupted.result)
+                write_json(out / "result.json", _interrupted_summary(scenario, method, seed, problem,
+                                                                     interrupted))
+            raise
+        finally:
+            problem.listeners.remove(stop)
+    if out is not None:
+        _write_best(out, scenario, result)
+    return result
+
+
+def _so_far(problem: Problem, wall_time: float) -> OptimisationResult:
+    import numpy as np
+
+    best = problem.best
+    return OptimisationResult(best.design, best.objective, best.feasible, problem.evaluations, [],
+                              np.array(problem.history), wall_time)
+
+
+def _write_best(out: Path, scenario, result: OptimisationResult) -> None:
+    if result.best_design is not None:
         write_text(out / "best.yaml", "# best design of this run; formation simulate reproduces it\n"
                    + yaml.safe_dump(scenario.with_design(result.best_design), sort_keys=False))
-    return result, problem
 
 
-def _check_identity(path: Path, identity: dict) -> None:
-    if not path.exists():
-        return
-    try:
-        previous = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise StudyError(f"{path}: unreadable ({exc}); use another --out") from None
-    if previous != json.loads(json.dumps(identity)):
-        what = ", ".join(f"{k} {previous.get(k)!r}" for k in identity if previous.get(k) != identity[k])
-        raise StudyError(f"{path.parent}: holds a different run ({what}); use another --out")
+def _interrupted_summary(scenario, method, seed, problem, interrupted) -> dict:
+    """result.json of a stopped run: the best so far, marked interrupted."""
+    result = interrupted.result
+    best = None if result.best_design is None else [float(x) for x in result.best_design]
+    return {"interrupted": interrupted.name, "scenario": scenario.name, "method": method,
+            "seed": seed, "budget": problem.budget, "evaluations": int(result.evaluations),
+            "best_objective": None if best is None else result.best_objective,
+            "best_design": best, "best_evaluation": int(problem.best.evaluation),
+            "feasible": bool(result.feasible), "objective": problem.spec.metric,
+            "wall_time": result.wall_time,
+            "resume": "run the same command again: recorded evaluations are replayed"}

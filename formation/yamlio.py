@@ -7,12 +7,26 @@ Differences from PyYAML's ``safe_load``:
 - only ``true``/``false`` are booleans (``yes``, ``no``, ``on``, ``off`` stay strings);
 - mappings and lists come back as :class:`Located` containers whose
   ``where(key)`` gives the 1-based line of an entry, so validation errors can
-  say ``file:line: dotted.path: what was expected``.
+  say ``file:line: dotted.path: what was expected``;
+- hostile input is refused in one line before it can cost time or memory:
+  files are read as bytes and must be UTF-8 (a BOM is tolerated) and at most
+  :data:`MAX_BYTES` long; characters YAML forbids (NUL, other control
+  characters) are named with their line and byte offset; nesting deeper than
+  :data:`MAX_DEPTH` and documents of more than :data:`MAX_NODES` values
+  (aliases expanded: an alias bomb) are refused from the composed node graph,
+  before any value is built.
+
+libyaml's C parser is used when PyYAML was built with it: its nodes carry the
+same line marks, and it parses a large file some ten times faster than the
+pure-Python parser, which remains the fallback.
 """
 
 from __future__ import annotations
 
+import os
 import re
+import stat
+from pathlib import Path
 from typing import Any
 
 import yaml
@@ -137,6 +151,138 @@ StrictLoader.add_constructor("tag:yaml.org,2002:float", _construct_float)
 StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_MAPPING_TAG, _construct_mapping)
 StrictLoader.add_constructor(yaml.resolver.BaseResolver.DEFAULT_SEQUENCE_TAG, _construct_sequence)
 
+if getattr(yaml, "__with_libyaml__", False):
+    from yaml.cyaml import CParser
+
+    class CStrictLoader(CParser, yaml.constructor.SafeConstructor, yaml.resolver.Resolver):
+        """:class:`StrictLoader` on libyaml's C parser: the same resolvers, constructors and line marks."""
+
+        def __init__(self, stream):
+            CParser.__init__(self, stream)
+            yaml.constructor.SafeConstructor.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+
+    CStrictLoader.yaml_implicit_resolvers = StrictLoader.yaml_implicit_resolvers
+    CStrictLoader.yaml_constructors = dict(StrictLoader.yaml_constructors)
+    _Loader = CStrictLoader
+else:  # pragma: no cover - PyYAML built without libyaml
+    _Loader = StrictLoader
+
+
+MAX_BYTES = 10 * 2**20
+"""Largest scenario file read (10 MiB); ``FORMATION_MAX_SCENARIO_BYTES`` overrides it."""
+
+MAX_DEPTH = 64
+"""Deepest nesting of mappings and lists accepted (a scenario needs about six)."""
+
+MAX_NODES = 1_000_000
+"""Most nodes a document may hold once its aliases are expanded."""
+
+_FORBIDDEN = re.compile("[^\x09\x0A\x0D\x20-\x7E\x85\xA0-\uD7FF\uE000-\uFFFD\U00010000-\U0010FFFF]")
+_UTF16_32_BOMS = {b"\xff\xfe\x00\x00": "UTF-32", b"\x00\x00\xfe\xff": "UTF-32",
+                  b"\xff\xfe": "UTF-16", b"\xfe\xff": "UTF-16"}
+
+
+def max_bytes() -> int:
+    """The size limit in force (:data:`MAX_BYTES` or ``FORMATION_MAX_SCENARIO_BYTES``)."""
+    given = os.environ.get("FORMATION_MAX_SCENARIO_BYTES", "").strip()
+    if not given:
+        return MAX_BYTES
+    try:
+        limit = int(given)
+    except ValueError:
+        raise ScenarioError(f"FORMATION_MAX_SCENARIO_BYTES: expected a number of bytes, got {given!r}") from None
+    if limit <= 0:
+        raise ScenarioError(f"FORMATION_MAX_SCENARIO_BYTES: expected a positive number of bytes, got {limit}")
+    return limit
+
+
+def read_file(path: str | Path) -> str:
+    """The text of a YAML file: a regular file, within the size limit, UTF-8.
+
+    Raises
+    ------
+    ScenarioError
+        Naming the file, and what it is instead (a directory, a device, too
+        large, not UTF-8 at byte N).
+    """
+    source = str(path)
+    try:
+        mode = os.stat(path).st_mode
+    except OSError as exc:
+        raise ScenarioError(f"cannot read it ({exc.strerror or exc})", source=source) from None
+    if stat.S_ISDIR(mode):
+        raise ScenarioError("expected a YAML file, got a directory", source=source)
+    if not stat.S_ISREG(mode):
+        kind = "a FIFO" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "a device"
+        raise ScenarioError(f"expected a YAML file, got {kind}", source=source)
+    limit = max_bytes()
+    try:
+        with open(path, "rb") as stream:
+            data = stream.read(limit + 1)
+    except OSError as exc:
+        raise ScenarioError(f"cannot read it ({exc.strerror or exc})", source=source) from None
+    if len(data) > limit:
+        raise ScenarioError(f"larger than the limit of {limit} bytes; set FORMATION_MAX_SCENARIO_BYTES "
+                            f"to read it anyway", source=source)
+    return decode(data, source)
+
+
+def decode(data: bytes, source: str) -> str:
+    """UTF-8 bytes (an initial BOM dropped) to text, or one line naming the first bad byte."""
+    for bom, name in _UTF16_32_BOMS.items():
+        if data.startswith(bom):
+            raise ScenarioError(f"the file is {name} text; save it as UTF-8", source=source, line=1)
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data.count(b"\n", 0, exc.start) + 1
+        raise ScenarioError(f"byte offset {exc.start}: not UTF-8 text (byte 0x{data[exc.start]:02x}); "
+                            f"save the file as UTF-8", source=source, line=line) from None
+
+
+def _check_characters(text: str, source: str) -> None:
+    bad = _FORBIDDEN.search(text)
+    if bad is not None:
+        offset = len(text[:bad.start()].encode("utf-8", "surrogatepass"))
+        line = text.count("\n", 0, bad.start()) + 1
+        raise ScenarioError(f"byte offset {offset}: character U+{ord(bad.group()):04X} is not allowed in "
+                            f"YAML", source=source, line=line)
+
+
+def _check_shape(node, source: str) -> None:
+    """Refuse deep nesting and alias bombs from the composed node graph, before any value is built.
+
+    An iterative walk (no recursion), each node's expanded size computed once
+    even when aliases share it.
+    """
+    sizes: dict[int, int] = {}
+    stack = [(node, 1, False)]
+    while stack:
+        current, depth, expanded = stack.pop()
+        children = _children(current)
+        if not expanded:
+            if depth > MAX_DEPTH:
+                raise ScenarioError(f"nested deeper than {MAX_DEPTH} levels", source=source,
+                                    line=current.start_mark.line + 1)
+            if id(current) in sizes:
+                continue
+            stack.append((current, depth, True))
+            stack.extend((child, depth + 1, False) for child in children if id(child) not in sizes)
+            continue
+        sizes[id(current)] = 1 + sum(sizes[id(child)] for child in children)
+        if sizes[id(current)] > MAX_NODES:
+            raise ScenarioError(f"holds more than {MAX_NODES:,} values once its aliases are expanded",
+                                source=source, line=current.start_mark.line + 1)
+
+
+def _children(node) -> list:
+    if isinstance(node, yaml.MappingNode):
+        return [item for pair in node.value for item in pair]
+    if isinstance(node, yaml.SequenceNode):
+        return list(node.value)
+    return []
+
 
 def load_text(text: str, source: str = "<string>") -> Any:
     """Parse YAML text strictly.
@@ -146,8 +292,11 @@ def load_text(text: str, source: str = "<string>") -> Any:
     ScenarioError
         On a syntax error or duplicate key, with ``source`` and the line.
     """
+    if not isinstance(text, str):
+        raise ScenarioError(f"expected YAML text, got {type(text).__name__}", source=source)
     try:
-        return yaml.load(text, Loader=StrictLoader)  # noqa: S506 - StrictLoader is a SafeLoader
+        _check_characters(text, source)
+        return _load(text, source)
     except ScenarioError as exc:
         exc.source = source
         raise
@@ -158,6 +307,18 @@ def load_text(text: str, source: str = "<string>") -> Any:
         raise ScenarioError(f"YAML syntax error: {what}", source=source, line=line) from None
     except yaml.YAMLError as exc:
         raise ScenarioError(f"YAML error: {exc}", source=source) from None
+
+
+def _load(text: str, source: str) -> Any:
+    loader = _Loader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _check_shape(node, source)
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
 
 
 def load_value(text: str, source: str) -> Any:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from typing import ClassVar
 
+import numpy as np
 
 from formation.interfaces import Dynamics
 from formation.params import Param
@@ -50,6 +51,21 @@ class DoubleIntegrator(Dynamics):
         phi2 = (dt - phi1) / c                   # integral of phi1(s)
         return (positions + velocities * phi1 + acceleration * phi2,
                 velocities * decay + acceleration * phi1)
+
+    def derivative(self, positions, velocities, acceleration):
+        """``(v, u - drag * v)``: the model both integrators discretise."""
+        return velocities, acceleration - self.drag * velocities
+
+    def derivative_jacobian(self, positions, velocities, acceleration):
+        batch, agents, dim = positions.shape
+        n = agents * dim
+        eye = np.eye(n)
+        d_state = np.zeros((batch, 2 * n, 2 * n))
+        d_state[:, :n, n:] = eye
+        d_state[:, n:, n:] = -self.drag * eye
+        d_input = np.zeros((batch, 2 * n, n))
+        d_input[:, n:, :] = eye
+        return d_state, d_input
 
     def _rk4(self, r, v, u, dt):
         c = self.drag

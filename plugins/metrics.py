@@ -161,6 +161,42 @@ class MinAgentDistance(Metric):
         np.minimum(state["value"], np.min(ctx.distances, axis=(1, 2)), out=state["value"])
 
 
+class AvoidanceAgentDistance(Metric):
+    """Smallest distance between two agents' centres once the leader nears an obstacle, in m.
+
+    The window opens at the first observed step where the leader is closer
+    than ``opens_within`` to the nearest obstacle's core (a circle's centre:
+    the distance the gain schedules compare with their switch distance) and
+    stays open to the end of the run. The leader's path is a function of
+    time alone, so no design variable moves the window, whereas the run-long
+    ``min_agent_distance`` of the paper's scenario is reached in the initial
+    square within the first 0.2 s and never sees the manoeuvre. The value is
+    ``inf`` if the window never opens.
+
+    Parameters
+    ----------
+    opens_within : float, m
+        Leader-obstacle core distance below which the window opens. Static,
+        so that no design vector can move it.
+    """
+
+    result_name = "avoidance_agent_distance"
+    unit = "m"
+    sense = "max"
+    params = (Param("opens_within", "m", "leader-obstacle core distance that opens the window",
+                    30.0, lower=0.0),)
+    #: configurations formation.testing checks (the synthetic leader comes within 12-18 m)
+    conformance_params: ClassVar = [{}, {"opens_within": 15.0}]
+
+    def init_state(self, batch):
+        return {"value": np.full(batch, np.inf), "open": np.zeros(batch, dtype=bool)}
+
+    def update(self, ctx, params, state, dt):
+        state["open"] |= ctx.leader_obstacle_distance < self.opens_within
+        closest = np.min(ctx.distances, axis=(1, 2))
+        np.minimum(state["value"], closest, out=state["value"], where=state["open"])
+
+
 class MinObstacleClearance(Metric):
     """Smallest distance from an agent's centre to an obstacle surface over the run, in m."""
 

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 
-from formation.optimiser import Optimiser
+from formation.optimiser import MAX_POPULATION, Optimiser
 from formation.params import Param
 
 
@@ -16,7 +16,8 @@ class RandomSearch(Optimiser):
         Points per batched evaluation.
     """
 
-    params = (Param("batch", "-", "points per batched evaluation", 256, kind="int", lower=1),)
+    params = (Param("batch", "-", "points per batched evaluation", 256, kind="int", lower=1,
+                    upper=MAX_POPULATION),)
 
     def search(self, problem, x0, budget, rng):
         while problem.remaining > 0:

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from formation.optimiser import LOCAL_PARAMS, Optimiser
+from formation.optimiser import LOCAL_PARAMS, MAX_POPULATION, Optimiser
 from formation.params import Param
 from formation.problem import BudgetExhausted
 
@@ -59,7 +59,8 @@ class GeneticAlgorithm(Optimiser):
     """
 
     sees_constraints = True
-    params = (Param("pop_size", "-", "population per generation", 100, kind="int", lower=2),)
+    params = (Param("pop_size", "-", "population per generation", 100, kind="int", lower=2,
+                    upper=MAX_POPULATION),)
 
     def search(self, problem, x0, budget, rng):
         from pymoo.algorithms.soo.nonconvex.ga import GA
@@ -84,7 +85,8 @@ class DifferentialEvolution(Optimiser):
 
     sees_constraints = True
     params = (
-        Param("pop_size", "-", "population per generation", 60, kind="int", lower=4),
+        Param("pop_size", "-", "population per generation", 60, kind="int", lower=4,
+              upper=MAX_POPULATION),
         Param("variant", "-", "DE scheme", "DE/rand/1/bin", kind="str",
               choices=("DE/rand/1/bin", "DE/best/1/bin", "DE/current-to-best/1/bin", "DE/rand/2/bin")),
         Param("crossover", "-", "crossover probability CR", 0.7, lower=0.0, upper=1.0),
@@ -116,7 +118,7 @@ class CMAES(Optimiser):
               lower_open=True),
         Param("restarts", "-", "IPOP restarts with growing population", 4, kind="int", lower=0),
         Param("pop_size", "-", "population per generation (null: default)", None, kind="int",
-              lower=2, optional=True),
+              lower=2, upper=MAX_POPULATION, optional=True),
     )
 
     def search(self, problem, x0, budget, rng):

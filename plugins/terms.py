@@ -8,6 +8,7 @@ k_obs e_obs``; the signs are built into the terms below.
 
 from __future__ import annotations
 
+import math
 from typing import ClassVar
 
 import numpy as np
@@ -74,6 +75,11 @@ class InverseDistanceRepulsion(ControllerTerm):
         d_r = _pair_jacobian(ctx, blocks, params["gain"])
         return d_r, np.zeros_like(d_r)
 
+    def ring_acceleration(self, radius, agents, params):
+        """Every pair pushes radially by exactly ``1 / (2R)``: ``gain (A - 1) / (2R)``."""
+        return params["gain"] * (agents - 1) / (2.0 * radius)
+
+
 class UnitVectorRepulsion(ControllerTerm):
     """Inter-agent repulsion ``+gain * sum_j unit(r_i - r_j)``: the paper's Eq. 3.
 
@@ -97,6 +103,11 @@ class UnitVectorRepulsion(ControllerTerm):
         blocks = np.eye(d.shape[-1]) / dist - outer / dist**3
         d_r = _pair_jacobian(ctx, blocks, params["gain"])
         return d_r, np.zeros_like(d_r)
+
+    def ring_acceleration(self, radius, agents, params):
+        """A neighbour ``phi`` round the ring pushes radially by ``sin(phi / 2)``, whatever ``R``."""
+        push = sum(math.sin(math.pi * k / agents) for k in range(1, agents))
+        return params["gain"] * push * np.ones_like(radius)
 
 class VelocityConsensus(ControllerTerm):
     """Inter-agent velocity consensus ``-gain * sum_j (v_i - v_j)``.
@@ -122,6 +133,9 @@ class VelocityConsensus(ControllerTerm):
                                 (batch, agents, agents, dim, dim))
         d_v = _assemble(_identity_blocks(ctx, -agents * gain), pairs)
         return np.zeros_like(d_v), d_v
+
+    def ring_acceleration(self, radius, agents, params):
+        return np.zeros_like(radius)
 
 class LeaderRingSpring(ControllerTerm):
     """Spring towards a ring around the leader: ``-gain * unit(r_i - r_vl) (|r_i - r_vl| - ring_radius)``.
@@ -154,6 +168,9 @@ class LeaderRingSpring(ControllerTerm):
         d_r = _assemble(blocks, shape=offset.shape)
         return d_r, np.zeros_like(d_r)
 
+    def ring_acceleration(self, radius, agents, params):
+        return -params["gain"] * (radius - self.ring_radius)
+
 class LeaderVelocityMatch(ControllerTerm):
     """Velocity match with the leader: ``-gain * (v_i - v_vl)``.
 
@@ -173,6 +190,9 @@ class LeaderVelocityMatch(ControllerTerm):
     def jacobian(self, ctx, params):
         d_v = _assemble(_identity_blocks(ctx, -params["gain"]), shape=ctx.positions.shape)
         return np.zeros_like(d_v), d_v
+
+    def ring_acceleration(self, radius, agents, params):
+        return np.zeros_like(radius)
 
 class ObstaclePowerRepulsion(ControllerTerm):
     """Obstacle repulsion ``+gain * sum_o unit(r_i - c_o) * (reach / d_io)^power``.
@@ -241,3 +261,7 @@ class ObstaclePowerRepulsion(ControllerTerm):
         blocks = np.sum(strength[..., None, None] * (turn + fall), axis=1)        # (B, A, D, D)
         d_r = _assemble(column(params["gain"])[..., None] * blocks, shape=positions.shape)
         return d_r, np.zeros_like(d_r)
+
+    def ring_acceleration(self, radius, agents, params):
+        """No obstacle in play, no push."""
+        return np.zeros_like(radius)

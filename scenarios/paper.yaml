@@ -76,3 +76,12 @@ references:
   - label: ga (Table 2)
     design: [91.9202, 1.5019, 82.4238, 14.4036, 34.2422, 409.6430]
     published: {settling_time: 34.7, min_agent_distance: 2.1104}
+
+# The paper's initial velocities are random: the leader's velocity plus 0.1 * N(0, 1) per
+# component (the values above are MATLAB's rng(1) draw). Robust studies (formation evaluate,
+# --robust) draw other samples of that same noise; every candidate sees the same draws.
+uncertainty:
+  draws: 64
+  seed: 1
+  vary:
+    - {path: agents.initial.velocity_noise.values, distribution: normal, mean: 0.0, std: 1.0}

@@ -67,9 +67,23 @@ checks:
 # As paper-sensible.yaml: the paper's 0.05 m/s band, held for 5 s (longer
 # than the half period pi / sqrt(0.5) = 4.4 s of an agent swinging about its
 # slot at the cruise stiffness, so a turning point of the swing does not
-# count as settled). The clock starts at the gain switch, so the settling
-# time includes the flight from the first obstacle past the second.
-settling: {kind: hold-band-settling, tolerance: 0.05, hold: 5.0, trigger: gain-switch}
+# count as settled). The clock starts when the leader has passed the second
+# obstacle's centre (t = 46.0 s): the leader's path is a function of time
+# alone, so no design variable moves it, whereas a clock started at the gain
+# switch would start wherever d_sw puts it.
+settling: {kind: hold-band-settling, tolerance: 0.05, hold: 5.0, trigger: obstacle-passed}
+# The default metrics, and the closest agent pair from the leader's first
+# coming within 15 m of an obstacle's centre (the obstacle term's reach) to
+# the end of the run: the V's own spacing is set at the start, so the
+# run-long closest pair need not see the break-up round the obstacles.
+metrics:
+  - {kind: min-agent-distance}
+  - {kind: avoidance-agent-distance, opens_within: 15.0}
+  - {kind: min-obstacle-clearance}
+  - {kind: saturated-steps}
+  - {kind: peak-speed}
+  - {kind: final-leader-distance}
+  - {kind: control-effort}
 
 # The avoidance gains and the switch distance, in their own units (scale 1):
 # k_rep m^2/s^2, k_cons 1/s, k_slot 1/s^2, k_vel 1/s, k_obs m/s^2, d_sw m.
@@ -80,11 +94,13 @@ settling: {kind: hold-band-settling, tolerance: 0.05, hold: 5.0, trigger: gain-s
 # distance spans 1.5 to 6 obstacle radii.
 #
 # The initial point was tuned by simulation (a random search over this box,
-# then a round point with margins): it is feasible and settles in 56.8 s
-# (closest agent pair 3.14 m, closest approach to an obstacle surface
-# 3.23 m, peak speed 9.97 m/s); avoidance from t = 11.1 s to 57.0 s. All of
-# 200 designs drawn within +-10 % of it (seed 0) are feasible and settle
-# (55.5-59.1 s), and so does it under 20 other velocity-noise draws (56.8 s
+# then a round point with margins): it is feasible and settles 21.9 s after
+# the passage (56.8 s after its gain switch, --set settling.trigger=gain-switch;
+# closest agent pair 3.14 m, also over the avoidance window, closest approach
+# to an obstacle surface 3.23 m, peak speed 9.97 m/s); avoidance from
+# t = 11.1 s to 57.0 s. All of 200 designs drawn within +-10 % of it (seed 0)
+# are feasible and settle (21.4-23.3 s after the passage; 55.5-59.1 s after
+# their switch), and so does it under 20 other velocity-noise draws (21.9 s
 # each: the noise has died out before the switch). About one design in
 # eleven drawn uniformly from the box is feasible (91 of 1024, seed 0).
 design:
@@ -94,3 +110,14 @@ design:
   - {name: k_vel,  sets: controller.gains.avoidance.leader_velocity,       lower: 0,  upper: 5,  initial: 1.5}
   - {name: k_obs,  sets: controller.gains.avoidance.obstacle,              lower: 0,  upper: 20, initial: 16.0}
   - {name: d_sw,   sets: controller.schedule.switch_distance,              lower: 15, upper: 60, initial: 45.0}
+
+# Conditions that vary from flight to flight, for robust studies (formation evaluate,
+# --robust): the initial-velocity noise, the first obstacle's size and the second one's
+# position (a map error of about 2 m). Draws that change the geometry get a model each.
+uncertainty:
+  draws: 32
+  seed: 1
+  vary:
+    - {path: agents.initial.velocity_noise.values, distribution: normal, mean: 0.0, std: 1.0}
+    - {path: "obstacles[0].radius", distribution: uniform, low: 9.0, high: 11.0}
+    - {path: "obstacles[1].center", distribution: normal, std: 2.0}

@@ -2,8 +2,10 @@
 
 - :mod:`~formation.analysis.closedloop`: the closed loop in the leader's frame,
   evaluated with the scenario's own term objects (any plug-in works);
+- :mod:`~formation.analysis.plant`: the scenario's own dynamics in that frame,
+  continuous (``Dynamics.derivative``) and sampled (``Dynamics.step``);
 - :mod:`~formation.analysis.equilibrium`: the formation at rest, its
-  uniqueness, the paper's closed-form radius;
+  uniqueness, the closed-form ring radius from the terms' ``ring_acceleration``;
 - :mod:`~formation.analysis.linearise`: the Jacobian (analytic where a term
   provides one), ``ss`` and ``nlsys`` systems, poles, symmetry modes, margins;
 - :mod:`~formation.analysis.settling`: the linear prediction of the return to
@@ -17,10 +19,11 @@ python-control and scipy are imported only inside the functions that use them.
 from __future__ import annotations
 
 from .closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
-from .equilibrium import EquilibriumResult, equilibrium, ring_radius
+from .equilibrium import EquilibriumResult, equilibrium, ring_balance_radius, ring_radius
 
 __all__ = ["AnalysisError", "ClosedLoop", "OperatingPoint", "operating_point", "EquilibriumResult",
-           "equilibrium", "ring_radius", "analyse", "root_locus", "StabilityPrefilter", "linearise"]
+           "equilibrium", "ring_radius", "ring_balance_radius", "analyse", "root_locus",
+           "StabilityPrefilter", "linearise"]
 
 
 def __getattr__(name):

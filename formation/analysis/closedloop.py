@@ -5,7 +5,8 @@ Every quantity of the analysis (the equilibrium, the Jacobian, the nonlinear
 engine calls them: a :class:`~formation.interfaces.StepContext` is built for a
 batch of states and each term's :meth:`acceleration` (or its optional
 :meth:`jacobian`) is summed. So any plug-in term is analysed without knowing
-what it is.
+what it is. The agents move by the scenario's own dynamics plug-in
+(:mod:`~formation.analysis.plant`), not by an assumed double integrator.
 
 The state is relative to the virtual leader: offsets ``rho = r - r_vl`` and
 velocity offsets ``w = v - v_vl`` of every agent. The leader is frozen at an
@@ -22,10 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import FormationError
-from ..interfaces import StepContext
-
-CBRT_EPS = float(np.finfo(float).eps) ** (1.0 / 3.0)
-"""Relative central-difference step: balances truncation (h^2) and rounding (eps / h)."""
+from ..interfaces import Dynamics, StepContext
+from .plant import CBRT_EPS, AnalysisPlant
 
 
 class AnalysisError(FormationError):
@@ -160,11 +159,21 @@ class ClosedLoop:
     design : array_like, shape (n,) or (B, n)
         Raw design vectors.
     point : OperatingPoint
+
+    Raises
+    ------
+    AnalysisError
+        The scenario's dynamics has no continuous-time ``derivative``.
     """
 
     def __init__(self, scenario, design, point: OperatingPoint):
         self.scenario = scenario
         self.model = scenario.model
+        dynamics = self.model.dynamics
+        if type(dynamics).derivative is Dynamics.derivative:
+            raise AnalysisError(f"dynamics {dynamics.display_name()} defines no derivative(): the "
+                                f"analysis linearises the continuous-time model its step "
+                                f"integrates (see docs/plugins.md)")
         self.design = scenario.design.as_batch(design)
         self.params = scenario.candidate_params(self.design)
         self.point = point
@@ -173,6 +182,9 @@ class ClosedLoop:
         self.size = self.agents * self.dim
         self.sources: dict[str, str] = {}
         """How each term was differentiated last: ``analytic`` or ``numeric``."""
+        self.plant = AnalysisPlant(self.model.dynamics, point.leader_position,
+                                   point.leader_velocity, self.model.dt)
+        """The scenario's own dynamics in the leader's frame."""
         self._repeat: dict[int, object] = {}
 
     @property
@@ -256,6 +268,48 @@ class ClosedLoop:
         if limited:
             total, _ = self.model.limits.limit(total, ctx.velocities)
         return total.reshape(shape)
+
+    def _flat(self, array: np.ndarray) -> np.ndarray:
+        return array.reshape(-1, self.agents, self.dim)
+
+    def rest_residual(self, rho: np.ndarray) -> np.ndarray:
+        """``d w / dt`` of agents at ``rho`` (B, K, A, D) moving with the leader, same shape.
+
+        Under the summed command and the scenario's dynamics; zero at an
+        equilibrium. Without drag it is the command itself; with drag the
+        agents need a command that holds the leader's speed. The command is
+        taken unlimited (so the terms' analytic Jacobians apply); the
+        equilibrium search checks afterwards that the limits do not clip it.
+        """
+        w = np.zeros_like(rho)
+        command = self.acceleration(rho, w)
+        _, dw_dt = self.plant.derivative(self._flat(rho), self._flat(w), self._flat(command))
+        return dw_dt.reshape(rho.shape)
+
+    def rest_drift(self, rho: np.ndarray) -> np.ndarray:
+        """``d rho / dt`` of agents at ``rho`` (B, K, A, D) moving with the leader, same shape.
+
+        Zero for dynamics whose positions follow their velocities; the
+        equilibrium search assumes it (agents at rest in the leader's frame).
+        """
+        w = np.zeros_like(rho)
+        command = self.acceleration(rho, w)
+        drho_dt, _ = self.plant.derivative(self._flat(rho), self._flat(w), self._flat(command))
+        return drho_dt.reshape(rho.shape)
+
+    def rest_stiffness(self, rho: np.ndarray, numeric: bool | None = None) -> np.ndarray:
+        """d (d rho/dt, d w/dt) / d rho at ``w = 0``, unlimited command: (B, 2n, A*D).
+
+        ``F_r + F_u K_r`` from the dynamics' and the terms' Jacobians at one
+        state per design ``rho`` (B, A, D). Its lower half is the Jacobian of
+        :meth:`rest_residual`; a symmetry of the formation is a direction it
+        maps to zero.
+        """
+        w = np.zeros_like(rho)
+        d_r, _ = self.jacobian(rho, w, numeric=numeric)
+        command = self.acceleration(rho[:, None], w[:, None])[:, 0]
+        f_x, f_u = self.plant.jacobian(rho, w, command)
+        return f_x[:, :, :self.size] + f_u @ d_r
 
     # -- Jacobians ---------------------------------------------------------------
     def jacobian(self, rho: np.ndarray, w: np.ndarray | None = None,
@@ -361,33 +415,6 @@ class ClosedLoop:
         down, _ = self.model.limits.limit(minus.reshape(-1, self.agents, self.dim), vel)
         diff = (up - down).reshape(b, n, n) / (2.0 * h)
         return np.transpose(diff, (0, 2, 1))
-
-    def dynamics_jacobian(self, rho: np.ndarray, w: np.ndarray | None = None) -> tuple:
-        """One step of the scenario's dynamics differentiated at zero command.
-
-        Returns ``(Phi_x, Phi_u)`` of shapes (B, 2n, 2n) and (B, 2n, n) for the
-        relative state ``(rho, w)`` (the leader's own motion cancels).
-        """
-        w = np.zeros_like(rho) if w is None else w
-        n, b, dt = self.size, self.batch, self.model.dt
-        lr, lv = self.point.leader_position, self.point.leader_velocity
-        r0 = lr + rho
-        v0 = lv + w
-        u0 = np.zeros_like(rho)
-        h = CBRT_EPS * max(1.0, float(np.max(np.abs(r0))), float(np.max(np.abs(v0))))
-        eye = np.eye(n).reshape(n, self.agents, self.dim)
-        columns = []
-        for which in range(3):
-            plus = [np.repeat(a[:, None], n, axis=1) for a in (r0, v0, u0)]
-            minus = [a.copy() for a in plus]
-            plus[which] = plus[which] + h * eye[None]
-            minus[which] = minus[which] - h * eye[None]
-            flat = [[a.reshape(-1, self.agents, self.dim) for a in group] for group in (plus, minus)]
-            (rp, vp), (rm, vm) = (self.model.dynamics.step(*group, dt) for group in flat)
-            dr = (rp - rm).reshape(b, n, n) / (2 * h)
-            dv = (vp - vm).reshape(b, n, n) / (2 * h)
-            columns.append(np.transpose(np.concatenate([dr, dv], axis=2), (0, 2, 1)))
-        return np.concatenate(columns[:2], axis=2), columns[2]
 
     # -- state vectors -----------------------------------------------------------
     def pack(self, rho: np.ndarray, w: np.ndarray) -> np.ndarray:

@@ -1,11 +1,13 @@
 """The formation equilibrium in the leader's frame.
 
 Relative positions ``rho`` (agents minus leader) at which, with zero relative
-velocity, every agent's summed command is zero. Found with
-:func:`scipy.optimize.least_squares` (the residual's Jacobian from the terms'
-analytic derivatives where they have them) from the scenario's initial
-formation, then from several other starts to say whether the equilibrium is
-unique up to the formation's symmetries.
+velocity, the scenario's dynamics under the summed command keep every agent
+moving with the leader (``d w / dt = 0``; without drag: every agent's summed
+command is zero). Found with :func:`scipy.optimize.least_squares` (the
+residual's Jacobian from the terms' and the dynamics' analytic derivatives
+where they have them) from the scenario's initial formation, then from
+several other starts to say whether the equilibrium is unique up to the
+formation's symmetries.
 
 Closed form for the paper's model (1/r repulsion ``k_ria``, ring spring
 ``k_rvl`` with rest radius ``d0``): for ``A`` agents evenly on a circle of
@@ -20,6 +22,12 @@ gives ``2R / (2R)^2 = 1/(2R)``), and the balance with the spring
 ``k_rvl (R - d0)`` is ``R^2 - d0 R - (A - 1) k_ria / (2 k_rvl) = 0``::
 
     R = (d0 + sqrt(d0^2 + 2 (A - 1) k_ria / k_rvl)) / 2
+
+The analysis does not know the paper's terms: each term that has such a
+closed form says so through
+:meth:`~formation.interfaces.ControllerTerm.ring_acceleration` (its radial
+push on a regular ring), and :func:`ring_balance_radius` finds where the
+pushes balance. :func:`ring_radius` is the paper's case written out.
 """
 
 from __future__ import annotations
@@ -52,6 +60,62 @@ def ring_radius(k_ria: float, k_rvl: float, d0: float, agents: int) -> float:
     return 0.5 * (d0 + np.sqrt(d0**2 + 2.0 * (agents - 1) * k_ria / k_rvl))
 
 
+def ring_push(loop: ClosedLoop, radius: float) -> float | None:
+    """The terms' summed outward push on a regular ring of ``radius`` (m/s^2), or ``None``.
+
+    ``None`` when a term has no :meth:`~formation.interfaces.ControllerTerm.ring_acceleration`.
+    Design 0 of ``loop``, its mode.
+    """
+    params = loop.params_for(1)
+    mode = np.full(loop.batch, loop.point.mode)
+    radii = np.full(loop.batch, float(radius))
+    total = 0.0
+    for term_id, term in loop.model.terms.items():
+        push = term.ring_acceleration(radii, loop.agents, loop.term_params(params, term_id, mode))
+        if push is None:
+            return None
+        total += float(np.asarray(push, dtype=np.float64)[0])
+    return total
+
+
+def ring_balance_radius(loop: ClosedLoop, near: float | None = None) -> float | None:
+    """The closed-form ring radius: where the terms' ring pushes balance, m, or ``None``.
+
+    It applies when every term provides
+    :meth:`~formation.interfaces.ControllerTerm.ring_acceleration`, the
+    obstacles are dropped, and the scenario's dynamics hold an agent moving
+    with the leader without any command (no drag against a moving leader).
+    The balance is bracketed on a logarithmic grid from 1e-6 to 1e6 m and
+    polished with :func:`scipy.optimize.brentq`; of several roots, the one
+    nearest ``near`` (else the smallest).
+    """
+    from scipy.optimize import brentq
+
+    if loop.point.obstacles or loop.agents < 2 or loop.dim < 2:
+        return None
+    if ring_push(loop, 1.0) is None or not _rests_without_command(loop):
+        return None
+    grid = np.logspace(-6, 6, 241)
+    values = np.array([ring_push(loop, r) for r in grid])
+    roots = []
+    for k in np.flatnonzero(np.sign(values[:-1]) * np.sign(values[1:]) < 0):
+        roots.append(brentq(lambda r: ring_push(loop, r), grid[k], grid[k + 1], xtol=1e-300,
+                            rtol=4 * np.finfo(float).eps))
+    roots += [float(r) for r, v in zip(grid, values) if v == 0.0]
+    if not roots:
+        return None
+    return float(min(roots, key=lambda r: abs(r - near)) if near is not None else min(roots))
+
+
+def _rests_without_command(loop: ClosedLoop) -> bool:
+    """Zero command keeps an agent moving with the leader (``d rho/dt = d w/dt = 0`` at rest)."""
+    rho = np.ones((1, loop.agents, loop.dim))
+    zero = np.zeros_like(rho)
+    drift, rate = loop.plant.derivative(rho, zero, zero)
+    scale = max(1.0, float(np.max(np.abs(loop.point.leader_velocity))))
+    return bool(np.max(np.abs(drift)) <= 1e-12 * scale and np.max(np.abs(rate)) <= 1e-12 * scale)
+
+
 # -- symmetries -----------------------------------------------------------------
 
 def symmetry_generators(offsets: np.ndarray) -> list[tuple[str, np.ndarray]]:
@@ -82,8 +146,9 @@ def symmetries(offsets: np.ndarray, stiffness: np.ndarray, tol: float = 1e-7):
     Parameters
     ----------
     offsets : ndarray, shape (A, D)
-    stiffness : ndarray, shape (A*D, A*D)
-        d command / d rho at the equilibrium.
+    stiffness : ndarray, shape (m, A*D)
+        A derivative with respect to rho at the equilibrium (d command / d rho,
+        or the closed loop's d (d rho/dt, d w/dt) / d rho).
     tol : float
         Relative to the stiffness's largest entry.
 
@@ -193,6 +258,35 @@ class EquilibriumResult:
         return not self.others
 
 
+def rest_error(loop: ClosedLoop, rho: np.ndarray) -> float:
+    """Largest agent drift ``|d rho / dt|`` at rest at ``rho`` (A, D), m/s."""
+    drift = loop.rest_drift(rho[None, None])
+    return float(np.max(np.linalg.norm(drift, axis=-1)))
+
+
+def _check_at_rest(loop: ClosedLoop, offsets: np.ndarray, tol: float) -> None:
+    """Raise ``AnalysisError`` unless agents at ``offsets`` (A, D) really rest in the leader's frame.
+
+    Their positions must follow their velocities (no drift), and the command
+    that holds them there must pass the limits unclipped.
+    """
+    drift = rest_error(loop, offsets)
+    name = loop.model.dynamics.display_name()
+    if drift > tol * max(1.0, float(np.max(np.abs(loop.point.leader_velocity)))):
+        raise AnalysisError(f"dynamics {name}: agents at rest in the leader's frame drift "
+                            f"(d rho/dt = {drift:.3g} m/s); the analysis needs positions that "
+                            f"follow the velocities")
+    rho, w = offsets[None, None], np.zeros((1, 1) + offsets.shape)
+    command = loop.acceleration(rho, w)
+    clipped = float(np.max(np.linalg.norm(loop.acceleration(rho, w, limited=True) - command,
+                                          axis=-1)))
+    held = float(np.max(np.linalg.norm(command, axis=-1)))
+    if clipped > tol * max(1.0, held):
+        raise AnalysisError(f"no equilibrium within the limits: moving with the leader against "
+                            f"the dynamics of {name} needs a command of {held:.4g} m/s^2, which "
+                            f"the limits clip")
+
+
 def _residual_scale(loop: ClosedLoop, rho: np.ndarray) -> float:
     ctx = loop.context(rho[None], np.zeros_like(rho)[None])
     terms = loop.term_accelerations(ctx)
@@ -208,14 +302,13 @@ def solve(loop: ClosedLoop, start: np.ndarray, design: int = 0, tol: float = 1e-
 
     single = loop if loop.batch == 1 else ClosedLoop(loop.scenario, loop.design[design], loop.point)
     shape = start.shape
-    zero_w = np.zeros((1, 1) + shape)
+    n = single.size
 
     def fun(x):
-        acc = single.acceleration(x.reshape((1, 1) + shape), zero_w)
-        return acc.ravel()
+        return single.rest_residual(x.reshape((1, 1) + shape)).ravel()
 
     def jac(x):
-        return single.jacobian(x.reshape((1,) + shape))[0][0]
+        return single.rest_stiffness(x.reshape((1,) + shape))[0][n:]
 
     x0 = np.asarray(start, dtype=np.float64).ravel()
     if not np.all(np.isfinite(fun(x0))):
@@ -270,7 +363,9 @@ def _starts(base: np.ndarray, count: int, seed: int) -> list[np.ndarray]:
 
 
 def relax(loop: ClosedLoop, start: np.ndarray, design: int = 0, duration: float = 200.0) -> np.ndarray:
-    """Let ``start`` (A, D) flow along the command, ``d rho / dt = command(rho, w = 0) * 1 s``.
+    """Let ``start`` (A, D) flow along the rest residual, ``d rho / dt = (d w / dt)(rho, w = 0) * 1 s``.
+
+    Without drag the residual is the command.
 
     For a controller whose position terms derive from a potential (the
     paper's) the flow runs downhill, so it ends near a stable formation
@@ -281,10 +376,9 @@ def relax(loop: ClosedLoop, start: np.ndarray, design: int = 0, duration: float 
 
     single = loop if loop.batch == 1 else ClosedLoop(loop.scenario, loop.design[design], loop.point)
     shape = start.shape
-    zero_w = np.zeros((1, 1) + shape)
 
     def flow(t, x):
-        return single.acceleration(x.reshape((1, 1) + shape), zero_w).ravel()
+        return single.rest_residual(x.reshape((1, 1) + shape)).ravel()
 
     rng = np.random.default_rng(1)
     size = max(float(np.max(np.abs(start))), 1.0)
@@ -356,7 +450,8 @@ def equilibrium(loop: ClosedLoop, design: int = 0, start: np.ndarray | None = No
         raise AnalysisError(f"no equilibrium: none of {starts} starts converged (the controller "
                             f"has no formation at rest in this mode)")
     primary = next((item for item in found if item["verdict"] == "stable"), found[0])
-    stiffness = single.jacobian(primary["offsets"][None])[0][0]
+    _check_at_rest(single, primary["offsets"], tol)
+    stiffness = single.rest_stiffness(primary["offsets"][None])[0]
     names, _ = symmetries(primary["offsets"], stiffness)
     others = [{k: item[k] for k in ("offsets", "starts", "signature", "verdict")}
               for item in found if item is not primary]

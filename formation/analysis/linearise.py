@@ -4,12 +4,15 @@ State ``x = [rho (A*D), w (A*D)]`` (agents' positions and velocities relative
 to the leader), input ``u`` (A*D): an acceleration added to every agent's
 command before the limits. The linear model is
 
-    d rho / dt = w,    d w / dt = L (K_r rho + K_w w + u)
+    dx/dt = F_x x + F_u L (K_r rho + K_w w + u)
 
-with ``K_r``, ``K_w`` the summed terms' Jacobians (analytic where a term
+with ``F_x``, ``F_u`` the Jacobians of the scenario's own dynamics
+(:meth:`~formation.interfaces.Dynamics.derivative`; for the double
+integrator with drag ``c``: ``d rho/dt = w``, ``d w/dt = command - c w``),
+``K_r``, ``K_w`` the summed terms' Jacobians (analytic where a term
 provides :meth:`~formation.interfaces.ControllerTerm.jacobian`, central
 differences otherwise) and ``L`` the limits' derivative at the equilibrium
-(the identity: the command there is zero).
+(the identity inside the limits).
 
 A rotation-invariant formation (every term depends on the agents' offsets
 from the leader only through rotation-invariant quantities) has a continuum
@@ -22,7 +25,9 @@ triangular in a basis that starts with it), and decide the verdict.
 
 The engine itself is a sampled-data loop: the command is held over each step
 ``dt``. :attr:`Linearisation.sampled_poles` are the eigenvalues of one engine
-step linearised the same way (``Phi = Phi_x + Phi_u L [K_r, K_w]``); a design
+step linearised the same way (``Phi = Phi_x + Phi_u L [K_r, K_w]``, with
+``Phi_x``, ``Phi_u`` the derivatives of the scenario's own
+:meth:`~formation.interfaces.Dynamics.step`: its integrator and drag); a design
 can be stable in continuous time and unstable as simulated (the velocity
 loop overshoots when its gain times ``dt`` exceeds 2).
 """
@@ -40,18 +45,28 @@ STABILITY_TOL = 1e-8
 """A pole is on the imaginary axis when ``|Re| <= STABILITY_TOL * max(1, max |pole|)``."""
 
 
-def closed_loop_matrices(d_r: np.ndarray, d_v: np.ndarray, limit: np.ndarray | None = None):
-    """``(A, B)`` of the linear closed loop, batched: (..., 2n, 2n) and (..., 2n, n)."""
-    n = d_r.shape[-1]
-    lead = d_r.shape[:-2]
-    limit = np.broadcast_to(np.eye(n), lead + (n, n)) if limit is None else limit
-    a = np.zeros(lead + (2 * n, 2 * n))
-    a[..., :n, n:] = np.eye(n)
-    a[..., n:, :n] = limit @ d_r
-    a[..., n:, n:] = limit @ d_v
-    b = np.zeros(lead + (2 * n, n))
-    b[..., n:, :] = limit
-    return a, b
+def closed_loop_matrices(plant_state: np.ndarray, plant_input: np.ndarray, d_r: np.ndarray,
+                         d_v: np.ndarray, limit: np.ndarray):
+    """``(A, B, K)`` of the linear closed loop, batched.
+
+    Parameters
+    ----------
+    plant_state, plant_input : ndarray, shapes (..., 2n, 2n), (..., 2n, n)
+        The dynamics' ``F_x``, ``F_u``.
+    d_r, d_v : ndarray, shape (..., n, n)
+        The terms' summed Jacobians.
+    limit : ndarray, shape (..., n, n)
+        The limits' derivative.
+
+    Returns
+    -------
+    a, b : ndarray, shapes (..., 2n, 2n), (..., 2n, n)
+        ``dx/dt = a x + b u``.
+    command : ndarray, shape (..., n, 2n)
+        ``L [K_r, K_w]``: the agents' command as a function of the state.
+    """
+    command = limit @ np.concatenate([d_r, d_v], axis=-1)
+    return plant_state + plant_input @ command, plant_input @ limit, command
 
 
 def quotient(matrix: np.ndarray, basis: np.ndarray) -> np.ndarray:
@@ -93,8 +108,14 @@ class Linearisation:
         ``dx/dt = a x + b u``, shapes (2n, 2n), (2n, n) with ``n = A*D``.
     d_r, d_v : ndarray, shape (n, n)
         The terms' summed Jacobians.
+    command : ndarray, shape (n, 2n)
+        ``L [d_r, d_v]``: the agents' (limited) command as a function of the state.
+    plant_state, plant_input : ndarray, shapes (2n, 2n), (2n, n)
+        The scenario's dynamics linearised: ``F_x``, ``F_u``.
     sources : dict of str to str
         ``analytic`` or ``numeric``, per term.
+    dynamics_source : str
+        ``analytic`` (the dynamics' ``derivative_jacobian``) or ``numeric``.
     symmetry_names : list of str
     symmetry_basis : ndarray, shape (2n, m)
         The neutral directions ``(g, 0)``.
@@ -114,7 +135,11 @@ class Linearisation:
     b: np.ndarray
     d_r: np.ndarray
     d_v: np.ndarray
+    command: np.ndarray
+    plant_state: np.ndarray
+    plant_input: np.ndarray
     sources: dict
+    dynamics_source: str
     symmetry_names: list
     symmetry_basis: np.ndarray
     modes: list
@@ -235,11 +260,14 @@ def linearise(loop: ClosedLoop, offsets: np.ndarray, numeric: bool | None = None
 
     single = loop if loop.batch == 1 else ClosedLoop(loop.scenario, loop.design[design], loop.point)
     rho = np.asarray(offsets, dtype=np.float64)[None]
-    d_r, d_v = (m[0] for m in single.jacobian(rho, numeric=numeric))
-    limit = single.limit_jacobian(rho)[0]
-    a, b = closed_loop_matrices(d_r, d_v, limit)
+    w = np.zeros_like(rho)
+    d_r, d_v = single.jacobian(rho, numeric=numeric)
+    limit = single.limit_jacobian(rho)
+    command = single.acceleration(rho[:, None], w[:, None], limited=True)[:, 0]
+    f_x, f_u = single.plant.jacobian(rho, w, command)
+    a, b, gain = (m[0] for m in closed_loop_matrices(f_x, f_u, d_r, d_v, limit))
     n = single.size
-    names, pos_basis = symmetries(offsets, d_r)
+    names, pos_basis = symmetries(offsets, f_x[0][:, :n] + f_u[0] @ d_r[0])
     basis = np.vstack([pos_basis, np.zeros_like(pos_basis)])
     system = control.ss(a, b, np.eye(2 * n), np.zeros((2 * n, n)))
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -252,14 +280,18 @@ def linearise(loop: ClosedLoop, offsets: np.ndarray, numeric: bool | None = None
     rows, cols = linear_sum_assignment(np.abs(poles[:, None] - eig_poles[None, :]))
     vectors = vectors[:, cols[np.argsort(rows)]]
     labels = _label_modes(a, poles, vectors, basis, names, n)
-    modes = [Mode(complex(p), float(z), float(w), lab) for p, z, w, lab in zip(poles, zeta, wn, labels)]
+    modes = [Mode(complex(p), float(z), float(f), lab) for p, z, f, lab in zip(poles, zeta, wn, labels)]
     reduced = np.linalg.eigvals(quotient(a, basis))
-    phi_x, phi_u = single.dynamics_jacobian(rho)
-    phi = phi_x[0] + phi_u[0] @ limit @ np.hstack([d_r, d_v])
+    phi_x, phi_u = single.plant.step_jacobian(rho, w, command)
+    phi = phi_x[0] + phi_u[0] @ gain
     sampled = np.linalg.eigvals(quotient(phi, basis))
-    return Linearisation(a, b, d_r, d_v, dict(single.sources), names, basis, modes, reduced, sampled,
-                         loop.model.dt, single.agents, single.dim, single.state_names(),
-                         single.input_names())
+    return Linearisation(a=a, b=b, d_r=d_r[0], d_v=d_v[0], command=gain, plant_state=f_x[0],
+                         plant_input=f_u[0], sources=dict(single.sources),
+                         dynamics_source=single.plant.source, symmetry_names=names,
+                         symmetry_basis=basis, modes=modes, reduced_poles=reduced,
+                         sampled_poles=sampled, dt=loop.model.dt, agents=single.agents,
+                         dim=single.dim, state_names=single.state_names(),
+                         input_names=single.input_names())
 
 
 def nonlinear_system(loop: ClosedLoop, design: int = 0, limited: bool = True):
@@ -267,13 +299,14 @@ def nonlinear_system(loop: ClosedLoop, design: int = 0, limited: bool = True):
 
     States and inputs as the linear model; outputs are the states. The
     command is the scenario's terms summed, plus the input, through the
-    limits (``limited``). The speed limit, a clip applied after each engine
-    step, has no continuous-time counterpart and is left out.
+    limits (``limited``); the state moves by the scenario's own dynamics
+    (:meth:`~formation.interfaces.Dynamics.derivative`). The speed limit, a
+    clip applied after each engine step, has no continuous-time counterpart
+    and is left out.
     """
     import control
 
     single = loop if loop.batch == 1 else ClosedLoop(loop.scenario, loop.design[design], loop.point)
-    shape = (1, 1, single.agents, single.dim)
 
     def update(t, x, u, params):
         rho, w = single.unpack(np.asarray(x, dtype=np.float64))
@@ -282,7 +315,8 @@ def nonlinear_system(loop: ClosedLoop, design: int = 0, limited: bool = True):
         total = total + np.asarray(u, dtype=np.float64).reshape(1, single.agents, single.dim)
         if limited:
             total, _ = single.model.limits.limit(total, ctx.velocities)
-        return np.concatenate([w.ravel(), total.reshape(shape).ravel()])
+        drho_dt, dw_dt = single.plant.derivative(rho[None], w[None], total)
+        return np.concatenate([drho_dt.ravel(), dw_dt.ravel()])
 
     return control.nlsys(update, None, states=single.state_names(), inputs=single.input_names(),
                          outputs=single.state_names(), name="formation_nonlinear")
@@ -311,12 +345,11 @@ def loop_margins(lin: Linearisation, agent: int = 0, axis: int = 0) -> dict:
     if not 0 <= agent < lin.agents or not 0 <= axis < lin.dim:
         raise ValueError(f"channel: expected agent < {lin.agents} and axis < {lin.dim}")
     c = agent * lin.dim + axis
-    k = lin.a[n:, :]                                  # rows of the command (L K) of every agent
-    k_c = k[c:c + 1, :]
-    a_open = lin.a.copy()
-    a_open[n + c, :] = 0.0                            # the loop at channel c is cut
-    b_c = np.zeros((2 * n, 1))
-    b_c[n + c, 0] = 1.0
+    k_c = lin.command[c:c + 1, :]
+    cut = lin.command.copy()
+    cut[c, :] = 0.0                                   # the loop at channel c is cut
+    a_open = lin.plant_state + lin.plant_input @ cut
+    b_c = lin.plant_input[:, c:c + 1]
     open_loop = control.ss(a_open, b_c, -k_c, np.zeros((1, 1)))
     # On a frequency grid spanning the loop's poles: the double integrator of the cut channel
     # puts the phase at -180 deg as the frequency goes to 0, which python-control's state-space

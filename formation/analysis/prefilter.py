@@ -2,7 +2,8 @@
 
 Each design is linearised (avoidance mode by default, obstacles dropped) at
 its formation equilibrium, as :func:`~formation.analysis.linearise.linearise`
-does but for the whole batch at once. By default the criterion is the
+does (the scenario's own dynamics, continuous and sampled) but for the whole
+batch at once. By default the criterion is the
 *sampled* loop the engine simulates (command held over each step ``dt``):
 a design whose continuous-time loop is stable may still be unstable at the
 simulation's step (in the paper's box when the velocity gains times ``dt``
@@ -94,15 +95,15 @@ class StabilityPrefilter:
     def _solve(loop: ClosedLoop, start: np.ndarray, iterations: int = 150):
         """Batched Levenberg-Marquardt from ``start`` (B, A, D); returns (offsets, relative residual)."""
         x = start.copy()
-        w = np.zeros_like(x)[:, None]
+        n = loop.size
         with np.errstate(all="ignore"):
-            f = loop.acceleration(x[:, None], w)[:, 0].reshape(len(x), -1)
+            f = loop.rest_residual(x[:, None])[:, 0].reshape(len(x), -1)
             cost = np.sum(f**2, axis=1)
             cost = np.where(np.isfinite(cost), cost, np.inf)
             mu = np.full(len(x), 1e-3)
             eye = np.eye(f.shape[1])
             for _ in range(iterations):
-                jac = loop.jacobian(x)[0]
+                jac = loop.rest_stiffness(x)[:, n:]
                 jac = np.where(np.isfinite(jac), jac, 0.0)
                 h = np.swapaxes(jac, 1, 2) @ jac
                 g = np.einsum("bji,bj->bi", jac, np.where(np.isfinite(f), f, 0.0))
@@ -115,7 +116,7 @@ class StabilityPrefilter:
                 except np.linalg.LinAlgError:
                     step = -np.einsum("bij,bj->bi", np.linalg.pinv(h + damp), g)
                 trial = x + step.reshape(x.shape)
-                f_new = loop.acceleration(trial[:, None], w)[:, 0].reshape(len(x), -1)
+                f_new = loop.rest_residual(trial[:, None])[:, 0].reshape(len(x), -1)
                 cost_new = np.sum(f_new**2, axis=1)
                 better = np.isfinite(cost_new) & (cost_new < cost)
                 x[better] = trial[better]
@@ -136,6 +137,15 @@ class StabilityPrefilter:
             far = np.max(np.abs(x).reshape(len(x), -1), axis=1) > BOUND * size
         return x, np.where(far, np.inf, residual / scale)
 
+    def _within_limits(self, loop: ClosedLoop, offsets: np.ndarray) -> np.ndarray:
+        """Bool (B,): the limits do not clip the command that holds ``offsets`` (B, A, D)."""
+        w = np.zeros_like(offsets)[:, None]
+        with np.errstate(all="ignore"):
+            command = loop.acceleration(offsets[:, None], w)[:, 0]
+            clipped = loop.acceleration(offsets[:, None], w, limited=True)[:, 0] - command
+            held = np.max(np.linalg.norm(command, axis=-1), axis=1)
+            return np.max(np.linalg.norm(clipped, axis=-1), axis=1) <= self.tol * np.maximum(1.0, held)
+
     def classify(self, design) -> dict[str, np.ndarray]:
         """Per-design figures (see :attr:`last`) for raw design vectors (B, n)."""
         loop = ClosedLoop(self.scenario, design, self.point)
@@ -147,19 +157,24 @@ class StabilityPrefilter:
         calm_sampled = np.zeros(batch, dtype=bool)  # ... as sampled
         for start in self._start_points():
             offsets, residual = self._solve(loop, np.repeat(start[None], batch, axis=0))
-            ok = np.isfinite(residual) & (residual <= self.tol)
+            ok = (np.isfinite(residual) & (residual <= self.tol)
+                  & self._within_limits(loop, offsets))
             if not ok.any():
                 continue
             index = np.flatnonzero(ok)
             sub = ClosedLoop(self.scenario, loop.design[index], self.point)
             rho = offsets[index]
+            w = np.zeros_like(rho)
             d_r, d_v = sub.jacobian(rho)
             limit = sub.limit_jacobian(rho)
-            a, _ = closed_loop_matrices(d_r, d_v, limit)
-            phi_x, phi_u = sub.dynamics_jacobian(rho)
-            phi = phi_x + phi_u @ limit @ np.concatenate([d_r, d_v], axis=2)
+            command = sub.acceleration(rho[:, None], w[:, None], limited=True)[:, 0]
+            f_x, f_u = sub.plant.jacobian(rho, w, command)
+            a, _, gain = closed_loop_matrices(f_x, f_u, d_r, d_v, limit)
+            phi_x, phi_u = sub.plant.step_jacobian(rho, w, command)
+            phi = phi_x + phi_u @ gain
+            stiffness = f_x[:, :, :sub.size] + f_u @ d_r
             for k, b in enumerate(index):
-                _, pos = symmetries(rho[k], d_r[k])
+                _, pos = symmetries(rho[k], stiffness[k])
                 basis = np.vstack([pos, np.zeros_like(pos)])
                 real = float(np.max(np.linalg.eigvals(quotient(a[k], basis)).real))
                 radius = float(np.max(np.abs(np.linalg.eigvals(quotient(phi[k], basis)))))

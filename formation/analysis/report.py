@@ -15,42 +15,9 @@ import numpy as np
 
 from ..output import format_number
 from .closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
-from .equilibrium import EquilibriumResult, equilibrium, nearest_equilibrium, ring_radius, solve
+from .equilibrium import EquilibriumResult, equilibrium, nearest_equilibrium, ring_balance_radius, solve
 from .linearise import Linearisation, linearise, loop_margins, nonlinear_system
 from .settling import SettlingPrediction, predict_settling
-
-
-def closed_form_radius(loop: ClosedLoop) -> float | None:
-    """The paper's closed-form ring radius when it applies, else ``None``.
-
-    It applies when the position terms are one ``inverse-distance-repulsion``
-    and one ``leader-ring-spring`` (the others depending on velocities only,
-    the obstacles dropped).
-    """
-    from ..plugins.terms import (InverseDistanceRepulsion, LeaderRingSpring, LeaderVelocityMatch,
-                                 ObstaclePowerRepulsion, VelocityConsensus)
-
-    repulsion = spring = None
-    for term_id, term in loop.model.terms.items():
-        if isinstance(term, InverseDistanceRepulsion) and repulsion is None:
-            repulsion = term_id
-        elif isinstance(term, LeaderRingSpring) and spring is None:
-            spring = term_id
-        elif isinstance(term, (VelocityConsensus, LeaderVelocityMatch)):
-            continue
-        elif isinstance(term, ObstaclePowerRepulsion) and not loop.point.obstacles:
-            continue
-        else:
-            return None
-    if repulsion is None or spring is None:
-        return None
-    params = loop.params_for(1)
-    mode = np.full(1, loop.point.mode)
-    k_ria = float(loop.term_params(params, repulsion, mode)["gain"][0])
-    k_rvl = float(loop.term_params(params, spring, mode)["gain"][0])
-    if k_rvl <= 0:
-        return None
-    return float(ring_radius(k_ria, k_rvl, loop.model.terms[spring].ring_radius, loop.agents))
 
 
 def linearize_check(loop: ClosedLoop, offsets: np.ndarray, lin: Linearisation,
@@ -83,6 +50,8 @@ class Analysis:
     margins: dict | None
     settling: SettlingPrediction | None
     warnings: list = field(default_factory=list)
+    dynamics: str = ""
+    """The scenario's dynamics plug-in and its parameters, as linearised."""
 
     @property
     def stable(self) -> bool:
@@ -125,6 +94,8 @@ class Analysis:
             "slowest_time_constant": (1.0 / lin.slowest_decay_rate
                                       if lin.slowest_decay_rate > 0 else None),
             "jacobian": lin.sources,
+            "dynamics": self.dynamics,
+            "dynamics_jacobian": lin.dynamics_source,
             "linearize_max_pole_difference": self.linearize_difference,
             "margins": self.margins,
             "predicted_settling_time": None if self.settling is None else self.settling.predicted,
@@ -171,7 +142,8 @@ class Analysis:
                 continue
             rows.append(("", f"{_pole_text(m.pole):>24}  {m.damping:7.4f}  {m.natural_frequency:9.4g}"
                              f"  {m.label}"))
-        rows.append(("jacobian", ", ".join(f"{k}: {v}" for k, v in lin.sources.items())))
+        rows.append(("jacobian", ", ".join(f"{k}: {v}" for k, v in lin.sources.items())
+                     + f"; dynamics {self.dynamics}: {lin.dynamics_source}"))
         if self.linearize_difference is not None:
             rows.append(("linearize check", f"poles of control.linearize(nlsys) within "
                                             f"{self.linearize_difference:.2e} of these"))
@@ -247,7 +219,7 @@ def analyse(scenario, design=None, mode: str | None = None, obstacle_distance: f
         warnings.append("several stable equilibria: the formation reached depends on where it starts")
     if eq.verdict != "stable":
         warnings.append("no stable equilibrium was found from the starts tried")
-    radius = closed_form_radius(loop)
+    radius = ring_balance_radius(loop, near=float(np.mean(eq.radius)))
     difference = linearize_check(loop, eq.offsets, lin) if check else None
     margin = loop_margins(lin, *channel) if margins else None
     prediction = None
@@ -266,7 +238,14 @@ def analyse(scenario, design=None, mode: str | None = None, obstacle_distance: f
             warnings.append(f"settling prediction: {prediction.reason}")
     names = scenario.design.names
     return Analysis(scenario.name, {n: float(v) for n, v in zip(names, x)}, point, eq, lin, radius,
-                    difference, margin, prediction, warnings)
+                    difference, margin, prediction, warnings, dynamics_label(scenario.model.dynamics))
+
+
+def dynamics_label(dynamics) -> str:
+    """``double-integrator(integrator=zoh, drag=0)``: a dynamics plug-in and its parameters."""
+    args = ", ".join(f"{k}={format_number(v) if isinstance(v, float) else v}"
+                     for k, v in dynamics.get_params().items())
+    return f"{dynamics.display_name()}({args})"
 
 
 # -- root locus -------------------------------------------------------------------

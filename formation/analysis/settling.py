@@ -259,7 +259,7 @@ def predict_settling(scenario, design, equilibrium_of, linearise_fn,
         horizon = min(2.0 * horizon, model.steps * dt)
     out.predicted = None if stays is None else round(stays, 9)
     out.predicted_first = None if first is None else round(first, 9)
-    command = states @ lin.a[fade_loop.size:, :].T                             # (T, n)
+    command = states @ lin.command.T                                            # (T, n)
     out.linear_peak_acceleration = float(np.max(np.linalg.norm(
         command.reshape(len(timepts), fade_loop.agents, fade_loop.dim), axis=-1)))
     span = 1.5 * max(out.predicted or 0.0, out.simulated or 0.0) + 20.0
@@ -281,12 +281,12 @@ def _unsaturated(loop: ClosedLoop, rho, w, timepts, settling, model, t_fade, tol
     """When the unlimited nonlinear closed loop's error stays below ``tol`` (see ``unsaturated``)."""
     from scipy.integrate import solve_ivp
 
-    shape = (1, 1, loop.agents, loop.dim)
+    shape = (1, loop.agents, loop.dim)
 
     def rhs(t, x):
-        r, v = loop.unpack(x)
-        acc = loop.acceleration(r.reshape(shape), v.reshape(shape))
-        return np.concatenate([v.ravel(), acc.ravel()])
+        r, v = (a.reshape(shape) for a in loop.unpack(x))
+        acc = loop.acceleration(r[:, None], v[:, None])[:, 0]
+        return np.concatenate([part.ravel() for part in loop.plant.derivative(r, v, acc)])
 
     with np.errstate(all="ignore"):
         sol = solve_ivp(rhs, (0.0, float(timepts[-1])), loop.pack(rho, w), t_eval=timepts,

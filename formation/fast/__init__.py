@@ -22,6 +22,7 @@ Layout
 ``kernels_metrics``  settling metrics and every other metric, streamed
 ``kernels_loop``     one candidate's step loop, in either step order
 ``drivers``          the serial and parallel loops over candidates; :func:`run`, :func:`warmup`
+``compile_note``     tells :mod:`formation.notices` when a first run compiles the kernels
 
 Design
 ------
@@ -73,9 +74,14 @@ from __future__ import annotations
 
 from ..engine import Model
 from .adapters import problems as _problems
-from .drivers import max_threads, run, warmup
+from . import drivers as _drivers
+from .compile_note import noting_compile, run_drivers
+from .drivers import max_threads
 from .jit import numba
 from .npmath import power_loop
+
+run = noting_compile(_drivers.run, run_drivers)
+warmup = noting_compile(_drivers.warmup)
 
 __all__ = ["supports", "unsupported", "run", "warmup", "available", "max_threads", "power_loop"]
 

@@ -27,8 +27,8 @@ from ..plugins import terms as _terms
 from .codes import (CHECK_CLEARANCE, CHECK_FINITE, CHECK_SEPARATION, DYN_RK4, DYN_ZOH,
                     DYN_ZOH_DRAG, F_DECAY, F_DRAG, F_DT2_HALF, F_HALF_DT, F_PHI1, F_PHI2,
                     F_SIXTH_DT, LEADER_CONSTANT, LEADER_WAYPOINTS, METRIC_EFFORT,
-                    METRIC_FINAL_LEADER, METRIC_MIN_AGENT, METRIC_MIN_OBSTACLE, METRIC_PEAK_SPEED,
-                    METRIC_SATURATED,
+                    METRIC_AVOIDANCE_AGENT, METRIC_FINAL_LEADER, METRIC_MIN_AGENT,
+                    METRIC_MIN_OBSTACLE, METRIC_PEAK_SPEED, METRIC_SATURATED,
                     SCHED_CONSTANT, SCHED_HYSTERESIS, SCHED_LATCHED, SETTLE_HOLD, SETTLE_PAPER,
                     TERM_INVERSE_DISTANCE, TERM_OBSTACLE, TERM_OFFSET_SPRING, TERM_RING_SPRING,
                     TERM_UNIT_VECTOR, TERM_VELOCITY_CONSENSUS, TERM_VELOCITY_MATCH)
@@ -181,13 +181,15 @@ def _settle_hold(m):
 #: settling class -> (kind, tolerance, hold - 1e-9, trigger is gain-switch)
 SETTLING_ADAPTERS = {_metrics.PaperSettling: _settle_paper, _metrics.HoldBandSettling: _settle_hold}
 
+#: metric class -> (kind, its one static number or 0)
 METRIC_ADAPTERS = {
-    _metrics.MinAgentDistance: lambda m: METRIC_MIN_AGENT,
-    _metrics.MinObstacleClearance: lambda m: METRIC_MIN_OBSTACLE,
-    _metrics.SaturatedSteps: lambda m: METRIC_SATURATED,
-    _metrics.PeakSpeed: lambda m: METRIC_PEAK_SPEED,
-    _metrics.ControlEffort: lambda m: METRIC_EFFORT,
-    _metrics.FinalLeaderDistance: lambda m: METRIC_FINAL_LEADER,
+    _metrics.MinAgentDistance: lambda m: (METRIC_MIN_AGENT, 0.0),
+    _metrics.MinObstacleClearance: lambda m: (METRIC_MIN_OBSTACLE, 0.0),
+    _metrics.SaturatedSteps: lambda m: (METRIC_SATURATED, 0.0),
+    _metrics.PeakSpeed: lambda m: (METRIC_PEAK_SPEED, 0.0),
+    _metrics.ControlEffort: lambda m: (METRIC_EFFORT, 0.0),
+    _metrics.FinalLeaderDistance: lambda m: (METRIC_FINAL_LEADER, 0.0),
+    _metrics.AvoidanceAgentDistance: lambda m: (METRIC_AVOIDANCE_AGENT, float(m.opens_within)),
 }
 
 

@@ -37,18 +37,18 @@ def _fetch_add(typingctx, array, index, value):
 
 @kernel(DRIVER)
 def _run_serial(positions, velocities, gains, tune, switch, term_kind, term_par, term_vec, points,
-                units, arrive, centers, radii, check_kind, check_par, metric_kind, fpar, ipar,
-                out_values, out_ints):
+                units, arrive, centers, radii, check_kind, check_par, metric_kind, metric_par, fpar,
+                ipar, out_values, out_ints):
     for b in range(positions.shape[0]):
         _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par, term_vec,
                       points, units, arrive, centers, radii, check_kind, check_par, metric_kind,
-                      fpar, ipar, out_values, out_ints)
+                      metric_par, fpar, ipar, out_values, out_ints)
 
 
 @kernel(PARALLEL)
 def _run_parallel(workers, counter, positions, velocities, gains, tune, switch, term_kind,
                   term_par, term_vec, points, units, arrive, centers, radii, check_kind, check_par,
-                  metric_kind, fpar, ipar, out_values, out_ints):
+                  metric_kind, metric_par, fpar, ipar, out_values, out_ints):
     """``workers`` threads take candidates one at a time from ``counter`` (dynamic balance)."""
     batch = positions.shape[0]
     for w in prange(workers):
@@ -58,7 +58,7 @@ def _run_parallel(workers, counter, positions, velocities, gains, tune, switch, 
                 break
             _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par,
                           term_vec, points, units, arrive, centers, radii, check_kind, check_par,
-                          metric_kind, fpar, ipar, out_values, out_ints)
+                          metric_kind, metric_par, fpar, ipar, out_values, out_ints)
 
 
 _PARALLEL_LOCK = threading.Lock()  # numba's workqueue layer must not be entered twice at once
@@ -149,7 +149,7 @@ def warmup() -> float:
     args = (np.zeros((2, 1, 2)), np.zeros((2, 1, 2)), np.zeros((2, 0, 1)), np.zeros((2, 0)),
             np.zeros(2), empty_i1, np.zeros((0, 2)), np.zeros((0, 1, 2)), np.zeros((2, 2)),
             np.zeros((1, 2)), np.zeros(2), np.zeros((0, 2)), empty_f1, empty_i1, empty_f1,
-            empty_i1, np.zeros(N_F), np.zeros(N_I, dtype=np.int64))
+            empty_i1, empty_f1, np.zeros(N_F), np.zeros(N_I, dtype=np.int64))
     out_values, out_ints = np.empty((2, 2)), np.zeros((2, 3), dtype=np.int64)
     _run_serial(*args, out_values, out_ints)
     with _PARALLEL_LOCK:

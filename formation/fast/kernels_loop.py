@@ -2,9 +2,9 @@
 
 :func:`_simulate_one` is what the drivers call per candidate. The model's
 description (``gains`` ... ``ipar``, see :func:`formation.fast.packing.pack`)
-is passed through unchanged; ``values`` (one float64 per metric) and
-``settle`` (:mod:`formation.fast.kernels_metrics`' settling state) stream
-the observations.
+is passed through unchanged; ``values`` and ``windows`` (one float64 per
+metric each) and ``settle`` (:mod:`formation.fast.kernels_metrics`' settling
+state) stream the observations.
 
 :func:`_simulate_one` allocates a candidate's state and scratch arrays once.
 The step loop, :func:`_run` (both step orders in one loop, so that its
@@ -55,8 +55,9 @@ def _scratch(n_agents, dim, n_obs, n_terms):
 
 
 @kernel(INLINE)
-def _observe(t, mode, passed, closest, clearance, r, v, rl, vl, a, sat, n_obs, check_kind, check_par,
-             metric_kind, fpar, ipar, values, settle, pair_buf, lag_buf, stack, left):
+def _observe(t, mode, passed, lod, closest, clearance, r, v, rl, vl, a, sat, n_obs, check_kind,
+             check_par, metric_kind, metric_par, fpar, ipar, values, windows, settle, pair_buf,
+             lag_buf, stack, left):
     """Checks, settling and metrics on one state.
 
     Returns (index of the failed check or -1, whether the run stops).
@@ -64,8 +65,8 @@ def _observe(t, mode, passed, closest, clearance, r, v, rl, vl, a, sat, n_obs, c
     reason = _first_failure(check_kind, check_par, closest, clearance, n_obs, r, v)
     done, partial = _settling(ipar, fpar, settle, t, mode, passed, v, vl, fpar[F_DT], pair_buf,
                               lag_buf, stack, left)
-    _metrics(metric_kind, values, closest, clearance, n_obs, sat, r, rl, v, a, fpar[F_DT], lag_buf,
-             stack, left)
+    _metrics(metric_kind, metric_par, values, windows, lod, closest, clearance, n_obs, sat, r, rl, v,
+             a, fpar[F_DT], lag_buf, stack, left)
     capped = ipar[I_HAS_CAP] == 1 and partial >= fpar[F_CAP]
     return reason, reason >= 0 or done or capped
 
@@ -89,8 +90,9 @@ def _advance(state, sat, leader, commands):
 
 @kernel(STEP)
 def _run(b, gains, tune, switch, term_kind, term_par, term_vec, points, units, arrive, centers,
-         radii, check_kind, check_par, metric_kind, fpar, ipar, values, settle, state, sat, leader,
-         od, odir, passed, strength, pow_work, pow_call, pair_buf, lag_buf, stack, left):
+         radii, check_kind, check_par, metric_kind, metric_par, fpar, ipar, values, windows, settle,
+         state, sat, leader, od, odir, passed, strength, pow_work, pow_call, pair_buf, lag_buf,
+         stack, left):
     """The step loop in either order; returns (observed steps, index of the failed check or -1).
 
     ``state`` (6, A, D): positions, velocities, commands at step k, then at
@@ -112,39 +114,40 @@ def _run(b, gains, tune, switch, term_kind, term_par, term_vec, points, units, a
     t = 0 * dt
     lod, lp, closest, clearance = _context(t, r, rl, vl, ipar, fpar, points, units, arrive,
                                            centers, radii, od, odir, passed)
-    lp_nxt, closest_nxt, clearance_nxt = lp, closest, clearance
+    lod_nxt, lp_nxt, closest_nxt, clearance_nxt = lod, lp, closest, clearance
     avoiding = False
     for step in range(ipar[I_STEPS]):
         if paper or step > 0:
             _propagate(r, v, a, ipar, fpar, r_nxt, v_nxt)
             t_nxt = (step + 1) * dt if paper else step * dt
-            lod, lp_nxt, closest_nxt, clearance_nxt = _context(
+            lod_nxt, lp_nxt, closest_nxt, clearance_nxt = _context(
                 t_nxt, r_nxt, rl_nxt, vl_nxt, ipar, fpar, points, units, arrive, centers, radii,
                 od, odir, passed)
             if not paper:
                 _advance(state, sat, leader, False)
-                lp, closest, clearance, t = lp_nxt, closest_nxt, clearance_nxt, t_nxt
-        avoiding = _schedule(ipar[I_SCHED], avoiding, lod, switch[b], lp_nxt if paper else lp,
-                             fpar[F_HYSTERESIS])
+                lod, lp, closest, clearance, t = lod_nxt, lp_nxt, closest_nxt, clearance_nxt, t_nxt
+        avoiding = _schedule(ipar[I_SCHED], avoiding, lod_nxt if paper else lod, switch[b],
+                             lp_nxt if paper else lp, fpar[F_HYSTERESIS])
         mode = 1 if avoiding else 0
         _control(b, mode, state[3 * c], state[3 * c + 1], leader[2 * c], leader[2 * c + 1], od,
                  odir, radii, term_kind, term_par, term_vec, gains, tune, ipar, fpar,
                  state[3 * c + 2], sat[c], strength, pow_work, pow_call)
-        reason, stop = _observe(t, mode, lp, closest, clearance, r, v, rl, vl, a, sat[0], n_obs,
-                                check_kind, check_par, metric_kind, fpar, ipar, values, settle,
-                                pair_buf, lag_buf, stack, left)
+        reason, stop = _observe(t, mode, lp, lod, closest, clearance, r, v, rl, vl, a, sat[0], n_obs,
+                                check_kind, check_par, metric_kind, metric_par, fpar, ipar, values,
+                                windows, settle, pair_buf, lag_buf, stack, left)
         if stop:
             return step + 1, reason
         if paper:
             _advance(state, sat, leader, True)
-            lp, closest, clearance, t = lp_nxt, closest_nxt, clearance_nxt, (step + 1) * dt
+            lod, lp, closest, clearance = lod_nxt, lp_nxt, closest_nxt, clearance_nxt
+            t = (step + 1) * dt
     return ipar[I_STEPS], -1
 
 
 @kernel(ONE_RUN)
 def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par, term_vec,
-                  points, units, arrive, centers, radii, check_kind, check_par, metric_kind, fpar,
-                  ipar, out_values, out_ints):
+                  points, units, arrive, centers, radii, check_kind, check_par, metric_kind,
+                  metric_par, fpar, ipar, out_values, out_ints):
     """Candidate ``b`` from its first step to its stop; writes row ``b`` of the outputs.
 
     ``out_values[b]``: the settling value, every other metric in order, then
@@ -154,7 +157,8 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
     n_agents, dim = positions.shape[1], positions.shape[2]
     n_metrics = metric_kind.shape[0]
     values = np.empty(n_metrics)
-    _metrics_start(metric_kind, values)
+    windows = np.empty(n_metrics)
+    _metrics_start(metric_kind, values, windows)
     settle = np.empty(N_S)
     _settling_start(ipar, settle)
     state = np.zeros((6, n_agents, dim))
@@ -165,9 +169,9 @@ def _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term
     od, odir, passed, strength, pow_work, pow_call, pair_buf, lag_buf, stack, left = _scratch(
         n_agents, dim, centers.shape[0], term_kind.shape[0])
     steps, reason = _run(b, gains, tune, switch, term_kind, term_par, term_vec, points, units,
-                         arrive, centers, radii, check_kind, check_par, metric_kind, fpar, ipar,
-                         values, settle, state, sat, leader, od, odir, passed, strength, pow_work,
-                         pow_call, pair_buf, lag_buf, stack, left)
+                         arrive, centers, radii, check_kind, check_par, metric_kind, metric_par,
+                         fpar, ipar, values, windows, settle, state, sat, leader, od, odir, passed,
+                         strength, pow_work, pow_call, pair_buf, lag_buf, stack, left)
     settled = settle[S_DONE] != 0.0 and reason < 0
     out_ints[b, O_SETTLED] = 1 if settled else 0
     out_ints[b, O_REASON] = reason

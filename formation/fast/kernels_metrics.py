@@ -3,7 +3,9 @@
 Settling state, one float64 array per candidate (slots ``S_*``): the value
 (the settling time counted), whether it is done, and the hold band's times
 (gain switch, passage, band entry: ``nan`` until they happen) and the time
-elapsed so far. Everything else a metric streams is one float64 per metric.
+elapsed so far. Everything else a metric streams is one float64 per metric
+(``values``), and a windowed metric keeps whether its window is open in
+``windows`` (one float64 per metric, 0 or 1).
 """
 
 from __future__ import annotations
@@ -12,9 +14,9 @@ import math
 
 import numpy as np
 
-from .codes import (F_HOLD_SLACK, F_TOLERANCE, I_SETTLE, I_TRIGGER_SWITCH, METRIC_MIN_AGENT,
-                    METRIC_MIN_OBSTACLE, METRIC_PEAK_SPEED, METRIC_SATURATED, SETTLE_PAPER,
-                    METRIC_FINAL_LEADER)
+from .codes import (F_HOLD_SLACK, F_TOLERANCE, I_SETTLE, I_TRIGGER_SWITCH,
+                    METRIC_AVOIDANCE_AGENT, METRIC_FINAL_LEADER, METRIC_MIN_AGENT,
+                    METRIC_MIN_OBSTACLE, METRIC_PEAK_SPEED, METRIC_SATURATED, SETTLE_PAPER)
 from .jit import INLINE, STEP, kernel
 from .npmath import _nan_max, _nan_min, _sum
 
@@ -114,11 +116,14 @@ def _settling(ipar, fpar, state, t, mode, passed, v, vl, dt, pair_buf, lag_buf, 
 
 
 @kernel(STEP)
-def _metrics_start(metric_kind, values):
-    """Initial value of every metric: +inf for the minima, 0 for the rest."""
+def _metrics_start(metric_kind, values, windows):
+    """Initial value of every metric: +inf for the minima, 0 for the rest; every window shut."""
     for m in range(metric_kind.shape[0]):
         kind = metric_kind[m]
-        values[m] = np.inf if kind == METRIC_MIN_AGENT or kind == METRIC_MIN_OBSTACLE else 0.0
+        minimum = (kind == METRIC_MIN_AGENT or kind == METRIC_MIN_OBSTACLE
+                   or kind == METRIC_AVOIDANCE_AGENT)
+        values[m] = np.inf if minimum else 0.0
+        windows[m] = 0.0
 
 
 @kernel(INLINE)
@@ -157,13 +162,22 @@ def _effort(a, lag_buf, stack, left):
 
 
 @kernel(INLINE)
-def _metrics(metric_kind, values, closest, clearance, n_obs, sat, r, rl, v, a, dt, lag_buf, stack,
-             left):
-    """One observed step of every metric other than the settling one."""
+def _metrics(metric_kind, metric_par, values, windows, lod, closest, clearance, n_obs, sat, r, rl,
+             v, a, dt, lag_buf, stack, left):
+    """One observed step of every metric other than the settling one.
+
+    ``lod`` is the leader's distance to the nearest obstacle core at this
+    step, ``closest`` the closest agent pair's distance.
+    """
     for m in range(metric_kind.shape[0]):
         kind = metric_kind[m]
         if kind == METRIC_MIN_AGENT:
             values[m] = _nan_min(values[m], closest)
+        elif kind == METRIC_AVOIDANCE_AGENT:
+            if lod < metric_par[m]:
+                windows[m] = 1.0
+            if windows[m] != 0.0:
+                values[m] = _nan_min(values[m], closest)
         elif kind == METRIC_MIN_OBSTACLE:
             if n_obs > 0:
                 values[m] = _nan_min(values[m], clearance)

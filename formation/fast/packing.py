@@ -1,7 +1,7 @@
 """Packing: a model and its candidate parameters as the kernels' arrays.
 
-:func:`pack` returns the kernels' arguments in their order (see
-:data:`formation.fast.drivers.ARGUMENTS`); every one is a fresh, C-ordered
+:func:`pack` returns the kernels' arguments in their order (the parameters of
+:func:`formation.fast.drivers._run_serial` before the outputs); every one is a fresh, C-ordered
 float64 or int64 array of fixed ndim, so each kernel has exactly one
 compiled signature.
 """
@@ -114,7 +114,8 @@ def _obstacles(model: Model):
 
 
 def _observers(model: Model, fpar, ipar):
-    """Writes the limits', settling metric's and cap's codes; returns the checks and metrics."""
+    """Writes the limits', settling metric's and cap's codes; returns the checks' and the
+    metrics' kinds and numbers."""
     has_acc, max_acc, has_speed, max_speed = LIMITS_ADAPTERS[type(model.limits)](model.limits)
     ipar[I_HAS_ACC], ipar[I_HAS_SPEED] = int(has_acc), int(has_speed)
     fpar[F_MAX_ACC], fpar[F_MAX_SPEED] = max_acc, max_speed
@@ -127,11 +128,13 @@ def _observers(model: Model, fpar, ipar):
     code, tolerance, hold_slack, trigger_switch = settling(model.settling)
     ipar[I_SETTLE], ipar[I_TRIGGER_SWITCH] = code, trigger_switch
     fpar[F_TOLERANCE], fpar[F_HOLD_SLACK] = tolerance, hold_slack
-    metric_kind = np.array([METRIC_ADAPTERS[type(m)](m) for m in model.metrics], dtype=np.int64)
+    described = [METRIC_ADAPTERS[type(m)](m) for m in model.metrics]
+    metric_kind = np.array([k for k, _ in described], dtype=np.int64)
+    metric_par = np.array([p for _, p in described], dtype=np.float64)
     cap = getattr(model, "settling_cap", None)
     ipar[I_HAS_CAP] = int(cap is not None)
     fpar[F_CAP] = 0.0 if cap is None else float(cap)
-    return check_kind, check_par, metric_kind
+    return check_kind, check_par, metric_kind, metric_par
 
 
 def pack(model: Model, params: CandidateParams) -> tuple:
@@ -153,8 +156,8 @@ def pack(model: Model, params: CandidateParams) -> tuple:
     switch = _schedule(model, params, fpar, ipar)
     points, units, arrive = _leader(model, fpar, ipar)
     centers, radii = _obstacles(model)
-    check_kind, check_par, metric_kind = _observers(model, fpar, ipar)
+    check_kind, check_par, metric_kind, metric_par = _observers(model, fpar, ipar)
     ipar[I_POW_LOOP] = power_loop()
     return (_f(positions), _f(velocities), _f(gains), _f(tune), _f(switch), _i(term_kind),
             _f(term_par), _f(term_vec), _f(points), _f(units), _f(arrive), _f(centers), _f(radii),
-            _i(check_kind), _f(check_par), _i(metric_kind), _f(fpar), _i(ipar))
+            _i(check_kind), _f(check_par), _i(metric_kind), _f(metric_par), _f(fpar), _i(ipar))

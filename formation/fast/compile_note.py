@@ -1,0 +1,73 @@
+"""A note while the fast path compiles: numba's disk cache misses on a first run.
+
+:func:`noting_compile` wraps the drivers' Python entry points (:func:`run`,
+:func:`warmup`). Before a call it looks at the drivers that call will use
+(the serial one for one worker, the parallel one otherwise): one neither
+compiled in this process nor in numba's disk cache for this package's
+sources will compile, so it tells :func:`formation.notices.compile_notice`
+before the call and again with the time taken. Once a driver is in memory
+the check is one attribute test.
+
+This module holds no kernel: editing it does not recompile them.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+from .. import notices
+
+COMPILE_NOTE = ("compiling the fast-path kernels (the first run after installing or changing "
+                "formation; cached on disk for later runs) ...")
+
+
+def run_drivers(model, params, threads=None, *args, **kwargs) -> list:
+    """The driver :func:`formation.fast.run` will call for these arguments (as its ``_drive``)."""
+    from . import drivers
+
+    limit = drivers.max_threads()
+    workers = min(limit if threads is None else int(threads), params.batch)
+    return [drivers._run_serial if workers <= 1 else drivers._run_parallel]
+
+
+def all_drivers(*args, **kwargs) -> list:
+    """Both drivers (:func:`formation.fast.warmup` calls each)."""
+    from . import drivers
+
+    return [drivers._run_serial, drivers._run_parallel]
+
+
+def will_compile(dispatchers) -> bool:
+    """Whether any of ``dispatchers`` is neither compiled in memory nor in numba's disk cache.
+
+    Without numba, or with a numba whose cache internals differ, ``False`` (no note).
+    """
+    for dispatcher in dispatchers:
+        if getattr(dispatcher, "signatures", True):   # compiled or loaded already; or plain Python
+            continue
+        try:
+            index = dispatcher._cache._cache_file._load_index()
+        except (AttributeError, OSError):
+            return False
+        if not index:  # no index file, or one written for other sources
+            return True
+    return False
+
+
+def noting_compile(function, needed=all_drivers):
+    """``function`` (a driver entry point) noting a compilation of the drivers ``needed(*args)`` names."""
+    @functools.wraps(function)
+    def wrapper(*args, **kwargs):
+        try:
+            compiles = will_compile(needed(*args, **kwargs))
+        except (TypeError, ValueError):   # bad arguments: the function itself says what is wrong
+            compiles = False
+        if not compiles:
+            return function(*args, **kwargs)
+        notices.compile_notice(COMPILE_NOTE)
+        start = time.perf_counter()
+        result = function(*args, **kwargs)
+        notices.compile_notice(f"kernels compiled in {time.perf_counter() - start:.0f} s")
+        return result
+    return wrapper

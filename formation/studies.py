@@ -1,0 +1,366 @@
+"""The Python API for studies: optimise, compare, and read run directories back.
+
+The command line calls exactly these::
+
+    import formation
+
+    scenario = formation.load_scenario("paper")
+    study = formation.optimize(scenario, method="ga", budget=10_000, seed=0, out="runs/ga")
+    study.best_objective, study.best_design, study.summary        # summary: optimize --json
+    robust = formation.optimize(scenario, method="cmaes", budget=4000, robust="worst", draws=64)
+    table = formation.compare(scenario, methods=["ga", "de"], budget=2000, seeds=3)
+    run = formation.open_run("runs/ga")                          # any run directory
+    run.evaluations["objective"], run.best_design, run.scenario, run.figures
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import FormationError
+
+
+class RunError(FormationError, ValueError):
+    """A directory that is not a run directory, or whose files cannot be read."""
+
+
+@dataclass
+class StudyReport:
+    """One optimisation: the summary (what ``formation optimize --json`` prints) and its objects.
+
+    Attributes
+    ----------
+    summary : dict
+        Plain data, as in ``result.json``.
+    result : OptimisationResult
+    problem : Problem
+        Its ``evaluations``, ``best``, ``history`` and, for a robust study, ``robust``.
+    out : Path or None
+    """
+
+    summary: dict
+    result: object
+    problem: object
+    out: Path | None = None
+
+    @property
+    def best_objective(self) -> float:
+        return self.summary["best_objective"]
+
+    @property
+    def best_design(self) -> np.ndarray:
+        return np.array(self.summary["best_design"])
+
+    @property
+    def feasible(self) -> bool:
+        return self.summary["feasible"]
+
+
+def robust_objective(scenario, statistic=None, draws=None, seed=None, max_failure_rate=None):
+    """The scenario's objective section with robust settings applied.
+
+    Parameters
+    ----------
+    statistic : str or Statistic, optional
+        ``worst``, ``mean``, ``quantile:Q`` or ``cvar:A``; ``None`` keeps the
+        scenario's ``objective.robust`` (or the nominal objective).
+    draws, seed, max_failure_rate : optional
+        Override the robust section's (or the uncertainty section's) values.
+
+    Raises
+    ------
+    RobustError
+        A robust setting without a statistic, or a scenario without uncertainty.
+    """
+    from .robust import RobustError, RobustSpec, Statistic, check_robust, parse_statistic
+
+    spec = scenario.objective
+    if statistic is None and spec.robust is None:
+        given = [name for name, value in (("--draws", draws), ("--draw-seed", seed),
+                                          ("--max-failure-rate", max_failure_rate))
+                 if value is not None]
+        if given:
+            raise RobustError(f"{given[0]}: only with --robust STAT (or objective.robust in the "
+                              f"scenario)")
+        return spec
+    check_robust(scenario, "--robust")
+    changes = {k: v for k, v in (("draws", draws), ("seed", seed),
+                                 ("max_failure_rate", max_failure_rate)) if v is not None}
+    if statistic is not None:
+        changes["statistic"] = statistic if isinstance(statistic, Statistic) else \
+            parse_statistic(statistic)
+    return dataclasses.replace(spec, robust=dataclasses.replace(spec.robust or RobustSpec(),
+                                                                **changes))
+
+
+def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: int = 0,
+             options: dict | None = None, robust=None, draws=None, draw_seed=None,
+             max_failure_rate=None, prefilter: str = "none", executor=None, out=None,
+             listeners=()) -> StudyReport:
+    """Tune the scenario's design vector with an optimiser plug-in.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    method : str
+        An optimiser plug-in (``formation plugins`` lists them).
+    budget, seed : int
+    options : dict, optional
+        The optimiser's parameters (``{"pop_size": 50}``).
+    robust, draws, draw_seed, max_failure_rate : optional
+        A statistic over the uncertainty draws (see :func:`robust_objective`).
+    prefilter : {"none", "stability"}
+    executor : Executor, optional
+        Where batches run (:func:`formation.make_executor`); default: this process.
+    out : str or Path, optional
+        Run directory: evaluations.csv, best.yaml, result.json and figures;
+        resumed when it holds the same run.
+    listeners : sequence of callable
+        Called after every batch as ``listener(problem, evaluation, first_index)``.
+
+    Returns
+    -------
+    StudyReport
+    """
+    from .api import simulate
+    from .study import run_study
+
+    spec = robust_objective(scenario, robust, draws, draw_seed, max_failure_rate)
+    out = None if out is None else Path(out)
+    result, problem = run_study(scenario, method, dict(options or {}), budget, seed, out,
+                                listeners=list(listeners), prefilter=prefilter, spec=spec,
+                                executor=executor)
+    summary = summarise(scenario, method, seed, result, simulate(scenario, None).row(0))
+    summary["prefilter"] = {"name": prefilter, "rejected": problem.rejected,
+                            "simulated": problem.evaluations - problem.rejected}
+    summary["robust"] = robust_summary(problem)
+    if problem.robust is not None:  # the initial point judged like every candidate: over the draws
+        initial = problem.robust.evaluate(scenario.design.initial[None])
+        value = initial.metrics[spec.metric][0]
+        summary["initial_objective"] = None if np.isnan(value) else float(value)
+        summary["initial_failure"] = initial.failure[0]
+    if out is not None:
+        from .figures.run_figures import write_optimize_figures
+        from .output import write_json
+
+        write_json(out / "result.json", summary)
+        write_optimize_figures(out, scenario, result, method)
+    return StudyReport(summary, result, problem, out)
+
+
+def robust_summary(problem) -> dict | None:
+    """The robust objective of a run and what racing saved (``None`` for a nominal run)."""
+    evaluator = problem.robust
+    if evaluator is None:
+        return None
+    total = evaluator.simulated + evaluator.skipped
+    return {**problem.spec.robust.as_dict(), "draws": evaluator.count, "seed": evaluator.seed,
+            "simulations": evaluator.simulated, "skipped_by_racing": evaluator.skipped,
+            "skipped_share": evaluator.skipped / total if total else 0.0}
+
+
+def summarise(scenario, method: str, seed: int, result, before: dict) -> dict:
+    """A run's summary as plain data (what ``--json`` prints and result.json holds)."""
+    design = scenario.design
+    best = result.best_design
+    return {
+        "scenario": scenario.name, "method": method, "seed": seed,
+        "best_objective": result.best_objective, "best_design": [float(x) for x in best],
+        "feasible": bool(result.feasible), "evaluations": int(result.evaluations),
+        "wall_time": result.wall_time, "objective": scenario.objective.metric,
+        "initial_design": design.initial.tolist(),
+        "initial_objective": before[scenario.objective.metric],
+        "initial_failure": None if before["feasible"] else before["failure"],
+        "returned": [None if r is None else [float(x) for x in r] for r in result.returned],
+        "variables": [{"name": v.name, "sets": v.sets, "scale": v.scale, "unit": v.unit,
+                       "initial": v.initial, "optimised": float(x),
+                       "initial_effective": v.initial * v.scale,
+                       "optimised_effective": float(x) * v.scale}
+                      for v, x in zip(design.variables, best)],
+    }
+
+
+def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, draws=None,
+            draw_seed=None, max_failure_rate=None, prefilter: str = "none", executor=None,
+            out=None, progress=None, options: dict | None = None) -> dict:
+    """Every method on the same budget and seeds 0 .. seeds-1 (``formation compare --json``).
+
+    Parameters
+    ----------
+    methods : sequence of str
+    progress : callable, optional
+        ``progress(method, seed)`` returns a listener for that run (or ``None``).
+    options : dict, optional
+        Optimiser parameters per method, ``{"ga": {"pop_size": 50}}``; a method
+        not named keeps its defaults.
+
+    Returns
+    -------
+    dict
+        ``{"scenario", "budget", "seeds", "methods": [row per method]}``; each
+        row has best / median / worst, feasible count, evaluations, wall time,
+        per-seed values and the best design. ``histories`` (not JSON) holds
+        each method's best-so-far arrays per seed.
+    """
+    from .registry import registry
+    from .rundir import claim
+    from .study import run_study
+
+    methods = list(methods)
+    options = {name: dict(values) for name, values in (options or {}).items()}
+    for name in methods:  # fail on a misspelt method or option before any run starts
+        registry().get("optimisers", name)(**options.get(name, {}))
+    spec = robust_objective(scenario, robust, draws, draw_seed, max_failure_rate)
+    out = None if out is None else Path(out)
+    identity = {"scenario": scenario.source, "methods": methods, "budget": budget, "seeds": seeds,
+                "prefilter": prefilter, "objective": spec.identity()}
+    if any(options.values()):  # absent otherwise: earlier run directories stay resumable
+        identity["options"] = options
+    with claim(out, "compare", identity, scenario.tree):
+        table, histories = _compare_runs(scenario, methods, budget, seeds, spec, prefilter,
+                                         executor, out, progress, run_study, options)
+    document = {"scenario": scenario.name, "budget": budget, "seeds": seeds, "methods": table,
+                "objective": scenario.objective.metric,
+                "robust": None if spec.robust is None else spec.robust.as_dict()}
+    if out is not None:
+        from .figures.run_figures import write_compare_figures
+        from .output import write_json
+
+        write_json(out / "compare.json", document)
+        write_compare_figures(out, scenario, histories, table)
+    return {**document, "histories": histories}
+
+
+def _compare_runs(scenario, methods, budget, seeds, spec, prefilter, executor, out, progress,
+                  run_study, options):
+    table, histories = [], {}
+    for name in methods:
+        runs, rejected = [], []
+        for seed in range(seeds):
+            listener = progress(name, seed) if progress is not None else None
+            run_dir = out / name / f"seed-{seed}" if out is not None else None
+            result, problem = run_study(scenario, name, options.get(name, {}), budget, seed, run_dir,
+                                        listeners=[listener] if listener else [],
+                                        prefilter=prefilter, spec=spec, executor=executor,
+                                        kind="compare")
+            if listener is not None and hasattr(listener, "close"):
+                listener.close()
+            runs.append(result)
+            rejected.append(problem.rejected)
+        histories[name] = [r.history for r in runs]
+        table.append({**_compare_row(name, runs), "rejected": int(np.mean(rejected))})
+    return table, histories
+
+
+def _compare_row(name: str, runs) -> dict:
+    best = np.array([r.best_objective for r in runs])
+    winner = min(runs, key=lambda r: r.best_objective)
+    return {"method": name, "best": float(best.min()), "median": float(np.median(best)),
+            "worst": float(best.max()), "feasible": int(sum(r.feasible for r in runs)),
+            "evaluations": int(np.mean([r.evaluations for r in runs])),
+            "wall_time": float(np.mean([r.wall_time for r in runs])),
+            "per_seed": [float(b) for b in best],
+            "best_design": [float(x) for x in winner.best_design]}
+
+
+@dataclass
+class RunRecord:
+    """A run directory read back.
+
+    Attributes
+    ----------
+    path : Path
+    kind : str or None
+        The command that wrote it (``optimize``, ``compare``, ``pareto``, ...).
+    identity : dict
+        ``run.json``: what was run.
+    result : dict
+        ``result.json`` (or the command's summary file), empty if absent.
+    evaluations : dict of str to ndarray
+        ``evaluations.csv`` by column: numbers as float arrays, text
+        (``failure``) as object arrays; empty if absent.
+    figures : list of Path
+        Every PNG in the directory.
+    """
+
+    path: Path
+    kind: str | None
+    identity: dict
+    result: dict
+    evaluations: dict = field(default_factory=dict)
+    figures: list = field(default_factory=list)
+
+    @property
+    def scenario(self):
+        """The resolved scenario of the run (``scenario.yaml``)."""
+        from .scenario import load_scenario
+
+        return load_scenario(self._file("scenario.yaml"))
+
+    @property
+    def best(self):
+        """The scenario with the best design written in (``best.yaml``)."""
+        from .scenario import load_scenario
+
+        return load_scenario(self._file("best.yaml"))
+
+    @property
+    def best_design(self) -> np.ndarray:
+        if "best_design" in self.result:
+            return np.array(self.result["best_design"], dtype=np.float64)
+        return self.best.design.initial
+
+    def _file(self, name: str) -> Path:
+        path = self.path / name
+        if not path.is_file():
+            raise RunError(f"{self.path}: no {name} in this run directory")
+        return path
+
+
+SUMMARY_FILES = ("result.json", "summary.json", "compare.json", "pareto.json")
+
+
+def open_run(path) -> RunRecord:
+    """Read any run directory back (optimize, compare, pareto, evaluate, simulate)."""
+    path = Path(path)
+    if not path.is_dir():
+        raise RunError(f"{path}: expected a run directory")
+    identity = _json(path / "run.json")
+    result = next((_json(path / name) for name in SUMMARY_FILES if (path / name).is_file()), {})
+    if not identity and not result:
+        raise RunError(f"{path}: not a run directory (no run.json and no "
+                       f"{', '.join(SUMMARY_FILES)})")
+    evaluations = _columns(path / "evaluations.csv") if (path / "evaluations.csv").is_file() else {}
+    return RunRecord(path, identity.get("kind"), identity, result, evaluations,
+                     sorted(path.glob("*.png")))
+
+
+def _json(path: Path) -> dict:
+    if not path.is_file():
+        return {}
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise RunError(f"{path}: unreadable ({exc})") from None
+
+
+def _columns(path: Path) -> dict:
+    with open(path, newline="", encoding="utf-8") as stream:
+        rows = list(csv.reader(stream))
+    if not rows:
+        return {}
+    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    out = {}
+    for j, name in enumerate(header):
+        values = [r[j] for r in body]
+        try:
+            out[name] = np.array([float(v) if v != "" else np.nan for v in values])
+        except ValueError:
+            out[name] = np.array([v or None for v in values], dtype=object)
+    return out

@@ -1,0 +1,144 @@
+"""Execution backends: the same numbers in process, on a process pool and on Dask."""
+
+from __future__ import annotations
+
+import dataclasses
+import os
+import shutil
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import formation
+from formation.executors import (DaskExecutor, ExecutorError, InProcess, Job, ProcessPool,
+                                 job_for, make_executor)
+from formation.robust import RobustSpec, evaluate
+from formation.study import run_study
+
+FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
+
+
+def robust_study(executor):
+    scenario = formation.load_scenario("paper", overrides={"objective.failure": "constraint"})
+    spec = dataclasses.replace(scenario.objective, robust=RobustSpec(draws=8, seed=3))
+    result, problem = run_study(scenario, "ga", {"pop_size": 12}, 36, 0, None, spec=spec,
+                                executor=executor)
+    return result, problem
+
+
+def evaluations(problem):
+    return problem.best.design, problem.history
+
+
+@pytest.fixture(scope="module")
+def in_process():
+    return robust_study(InProcess())
+
+
+def test_chunks_give_the_rows_of_one_call():
+    scenario = formation.load_scenario("paper")
+    rng = np.random.default_rng(1)
+    design = rng.uniform(scenario.design.lower, scenario.design.upper, (37, 6))
+    whole = InProcess().run([job_for(scenario, design)])[0]
+
+    class Chunked(InProcess):
+        workers, min_chunk = 3, 1
+
+    parts = Chunked().run([job_for(scenario, design)])[0]
+    for name in whole.metrics:
+        np.testing.assert_array_equal(whole.metrics[name], parts.metrics[name])
+    assert whole.failure == parts.failure
+    np.testing.assert_array_equal(whole.steps, parts.steps)
+
+
+def test_a_job_travels_without_its_scenario():
+    import pickle
+
+    job = job_for(formation.load_scenario("paper"), np.array([FMINCON]))
+    copy = pickle.loads(pickle.dumps(job))
+    assert copy.scenario is None and copy.digest == job.digest
+    from formation.executors import run_job
+
+    assert run_job(copy).metrics["settling_time"][0] == run_job(job).metrics["settling_time"][0]
+
+
+def test_process_pool_gives_identical_results(in_process):
+    with ProcessPool(2) as pool:
+        pooled = robust_study(pool)
+    assert in_process[0].best_objective == pooled[0].best_objective
+    np.testing.assert_array_equal(in_process[0].best_design, pooled[0].best_design)
+    np.testing.assert_array_equal(in_process[0].history, pooled[0].history)
+
+
+def test_dask_local_cluster_gives_identical_results(in_process):
+    with DaskExecutor("local:2") as cluster:
+        assert cluster.workers == 2
+        remote = robust_study(cluster)
+    np.testing.assert_array_equal(in_process[0].history, remote[0].history)
+    np.testing.assert_array_equal(in_process[0].best_design, remote[0].best_design)
+
+
+def test_dask_scheduler_and_worker_processes_on_loopback(tmp_path):
+    dask = shutil.which("dask", path=os.path.dirname(sys.executable)) or shutil.which("dask")
+    assert dask is not None, "the dask command comes with distributed"
+    address_file = tmp_path / "scheduler.json"
+    common = ["--no-dashboard"]
+    scheduler = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0",
+                                  "--scheduler-file", str(address_file), *common],
+                                 stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    worker = None
+    try:
+        deadline = time.monotonic() + 60
+        while not address_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        import json
+
+        address = json.loads(address_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        worker = subprocess.Popen([dask, "worker", "--scheduler-file", str(address_file),
+                                   "--nthreads", "1", "--nworkers", "2", *common],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        from distributed import Client
+
+        with Client(address, timeout=60) as client:
+            client.wait_for_workers(2, timeout=60)
+        scenario = formation.load_scenario("paper")
+        local = evaluate(scenario, FMINCON, draws=24, seed=9)
+        with make_executor(scheduler=address) as cluster:
+            remote = evaluate(scenario, FMINCON, draws=24, seed=9, executor=cluster)
+        np.testing.assert_array_equal(local.settling_time, remote.settling_time)
+        assert local.failure == remote.failure
+    finally:
+        for process in (worker, scheduler):
+            if process is not None:
+                process.terminate()
+                process.wait(timeout=30)
+
+
+def test_bad_executor_options_are_one_line_errors():
+    with pytest.raises(ExecutorError, match="local:N or tcp://HOST:PORT"):
+        make_executor(scheduler="localhost:8786")
+    with pytest.raises(ExecutorError, match="expected an integer >= 1"):
+        make_executor(scheduler="local:0")
+    with pytest.raises(ExecutorError, match="not both"):
+        make_executor(workers=2, scheduler="local:2")
+    with pytest.raises(ExecutorError, match="cannot reach"):
+        DaskExecutor("tcp://127.0.0.1:9", timeout=2)
+
+
+def test_missing_dask_says_how_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "distributed", None)
+    with pytest.raises(ExecutorError, match=r'pip install "formation-toolkit\[dask\]"'):
+        DaskExecutor("local:1")
+
+
+def test_job_rows_slice_every_array():
+    design = np.arange(12.0).reshape(2, 6)
+    states = np.zeros((2, 4, 2))
+    job = Job({}, "x", design, states, states + 1, 5.0)
+    part = job.rows(1, 2)
+    assert part.design.shape == (1, 6) and part.initial_velocities[0, 0, 0] == 1.0
+    assert part.settling_cap == 5.0
