@@ -8,10 +8,6 @@ import click
 
 from formation.cli.common import NumberList, echo_json, echo_table, load, set_option
 
-ANALYSIS_FILES = ("analysis.json", "pole_map.png", "root_locus.png", "settling.png")
-"""What ``--out DIR`` writes (settling.png unless --no-settling)."""
-
-
 @click.command()
 @click.argument("scenario", metavar="[SCENARIO]", default="paper", required=False)
 @click.option("--design", type=NumberList(), default=None,
@@ -51,50 +47,16 @@ def analyze(scenario, design, mode, obstacle_distance, overrides, locus_gain, st
       formation analyze paper --design 24.0777,0.0021,66.2946,16.8299,22.0434,50.8013 --out runs/analyze
       formation analyze paper --mode cruise --obstacle-distance 40 --no-settling --json
     """
-    from formation.analysis import report
-    from formation.analysis.closedloop import AnalysisError
+    from formation.studies import ANALYSIS_FILES, analyze as run_analysis
 
     loaded = load(scenario, overrides)
-    if locus_gain is not None:
-        from formation.analysis.closedloop import mode_index
-
-        report.locus_variable(loaded, locus_gain, mode_index(loaded, mode))
-    analysis = report.analyse(loaded, design, mode=mode, obstacle_distance=obstacle_distance,
-                              starts=starts, settling=not no_settling)
-    row = analysis.to_dict()
-    if out is not None:
-        from formation import output
-
-        variable = locus_gain or _default_locus(loaded, analysis.point.mode)
-        if variable is None:
-            raise AnalysisError("--locus-gain: no design variable sets a gain of mode "
-                                f"{analysis.point.mode_name!r}; name one")
-        x = [analysis.design[n] for n in loaded.design.names]
-        locus = report.root_locus(loaded, x, variable, mode=analysis.point.mode_name,
-                                  obstacle_distance=obstacle_distance)
-        out.mkdir(parents=True, exist_ok=True)
-        row["root_locus"] = {"variable": variable, "values": locus["values"],
-                             "poles": [[[float(p.real), float(p.imag)] for p in poles]
-                                       for poles in locus["poles"]]}
-        output.write_json(out / "analysis.json", row)
-        output.save_figure(report.plot_pole_map(analysis), out / "pole_map.png")
-        output.save_figure(report.plot_root_locus(locus, analysis), out / "root_locus.png")
-        if analysis.settling is not None and analysis.settling.curves:
-            output.save_figure(report.plot_settling(analysis.settling, f"{loaded.name}: remaining "
-                                                    f"settling, linear against simulated"),
-                               out / "settling.png")
+    analysis = run_analysis(loaded, design, mode, obstacle_distance, starts, not no_settling,
+                            locus_gain, out)
     if as_json:
-        echo_json(row)
+        echo_json(analysis.document)
     else:
         rows = analysis.rows()
         if out is not None:
             files = ANALYSIS_FILES if analysis.settling is not None else ANALYSIS_FILES[:3]
             rows.append(("written", f"{out}: {', '.join(files)}"))
         echo_table(rows)
-
-
-def _default_locus(scenario, mode: int) -> str | None:
-    for var in scenario.design.variables:
-        if var.target.component == "gains" and var.target.mode == mode:
-            return var.name
-    return None

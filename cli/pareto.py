@@ -2,34 +2,15 @@
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 
 import click
 
-from formation.cli.common import (NumberList, echo_json, executor_options, load, objective_spec,
-                                  open_executor, robust_options, set_option)
+from formation.cli.common import (NumberList, echo_json, executor_options, load, open_executor,
+                                  robust_options, set_option)
 from formation.cli.optimize import DEFAULT_SCENARIO, option_option, parse_options, prefilter_option
 from formation.cli.progress import Progress
 from formation.cli.validation import PYMOO_SEED, declared
-
-CONSTRAINT = re.compile(r"^\s*([A-Za-z_][\w]*)\s*(>=|<=)\s*([-+0-9.eE]+)\s*$")
-
-
-def parse_constraints(items, scenario):
-    """``metric>=value`` / ``metric<=value`` strings to objective bounds."""
-    from formation.objective import Bound
-    from formation.pareto import ParetoError, resolve_metric
-
-    bounds = []
-    for item in items:
-        match = CONSTRAINT.match(item)
-        if not match:
-            raise ParetoError(f"--constraint: expected METRIC>=VALUE or METRIC<=VALUE, got {item!r}")
-        name, op, value = match.groups()
-        metric = resolve_metric(scenario, name, "--constraint")
-        bounds.append(Bound(metric, float(value), None) if op == ">=" else Bound(metric, None, float(value)))
-    return bounds
 
 
 @click.command()
@@ -92,127 +73,22 @@ def pareto(scenario, objectives, budget, seed, seeds, pop_size, constraints, ini
       formation pareto --objectives settling_time,obstacle_clearance --budget 10000 \\
         --constraint "final_leader_distance<=30" --seeds 5 --out runs/pareto
     """
-    from formation.pareto import resolve_objectives
-    from formation.pareto_extremes import ExtremeSearch, default_shares, designs_from_runs
+    from formation.pareto_study import pareto as run_pareto_study
 
     loaded = load(scenario, overrides)
-    names = objectives.split(",") if objectives else list(loaded.objective.objectives)
-    metrics = resolve_objectives(loaded, [n.strip() for n in names])
-    floors = parse_constraints(constraints, loaded)
-    logged = parse_logged(log_objectives, loaded, metrics)
-    check_reference(reference_point, metrics)
-    check_seeds(seed, seeds)
-    if extreme_method != "none":
-        from formation.registry import registry
-
-        registry().get("optimisers", extreme_method)
-    extremes = ExtremeSearch(extreme_method, default_shares(len(metrics)) if extreme_share is None
-                             else tuple(extreme_share), parse_options(options))
-    extremes.shares(len(metrics))
-    study = {"spec": objective_spec(loaded, robust, draws, draw_seed, max_failure_rate),
-             "initial": designs_from_runs(init_from, loaded), "extremes": extremes,
-             "log_objectives": logged}
-    if prefilter != "none":  # absent otherwise: earlier run directories stay resumable
-        study["prefilter"] = prefilter
     progress = Progress(budget, "pareto")  # per seed: it restarts with each seed
     with open_executor(workers, scheduler) as executor, progress:
-        if seeds == 1:
-            report = run_one(loaded, metrics, budget, seed, pop_size, floors, progress, out, marks,
-                             reference_point, executor=executor, **study)
-        else:
-            report = run_many(loaded, metrics, budget, range(seed, seed + seeds), pop_size, floors,
-                              progress, out, marks, reference_point, executor=executor, **study)
+        report = run_pareto_study(
+            loaded, objectives.split(",") if objectives else None, budget, seed, seeds, pop_size,
+            constraints, init_from, extreme_method, extreme_share, parse_options(options),
+            prefilter, log_objectives, reference_point, marks, robust, draws, draw_seed,
+            max_failure_rate, executor, out, progress)
     if as_json:
         echo_json(report)
     elif seeds == 1:
         print_front(report)
     else:
         print_spread(report)
-
-
-def run_one(scenario, metrics, budget, seed, pop_size, floors, progress, out, marks, reference_point,
-            **study) -> dict:
-    """One seed's study, recorded in ``out``; its report."""
-    from formation.pareto import pareto_spec, run_pareto
-    from formation.pareto_seeds import plain_options, run_directory, study_identity
-
-    spec = pareto_spec(scenario, study["spec"], floors)
-    identity = study_identity(scenario, metrics, budget, seed, pop_size, spec, plain_options(study))
-    with run_directory(out, identity, scenario.tree) as run:
-        front, _, _ = run_pareto(scenario, metrics, budget, seed, pop_size, floors, listeners=[progress],
-                                 reference_point=reference_point, record_to=run, **study)
-        report = summarise(front, scenario)
-        if out is not None:
-            write_study(out, scenario, front, report, marks)
-    return report
-
-
-def run_many(scenario, metrics, budget, seeds, pop_size, floors, progress, out, marks, reference_point,
-             **study) -> dict:
-    """The study once per seed (``out/seed-S``); the spread over seeds and the union front."""
-    from formation.pareto import pareto_spec
-    from formation.pareto_seeds import plain_options, run_directory, run_pareto_seeds, study_identity
-
-    spec = pareto_spec(scenario, study["spec"], floors)
-    identity = study_identity(scenario, metrics, budget, list(seeds), pop_size, spec, plain_options(study))
-    with run_directory(out, identity, scenario.tree):
-        spread, _ = run_pareto_seeds(scenario, metrics, budget, list(seeds), pop_size, floors, [progress],
-                                     out=out, reference_point=reference_point, **study)
-        report = {"scenario": scenario.name, **spread.summary(),
-                  "union_front": summarise(spread.union, scenario)}
-        if out is not None:
-            from formation.output import write_json
-
-            for seed, front in zip(spread.seeds, spread.fronts):
-                write_study(out / f"seed-{seed}", scenario, front, summarise(front, scenario), marks)
-            write_study(out, scenario, spread.union, report["union_front"], marks, history=False)
-            write_json(out / "summary.json", report)
-    return report
-
-
-def parse_logged(text, scenario, metrics) -> list[str]:
-    """``--log`` names (aliases allowed) as objectives to minimise."""
-    from formation.pareto import ParetoError, default_logged, resolve_metric
-
-    if text is None:
-        return default_logged(scenario, metrics)
-    if text.strip() == "none":
-        return []
-    senses = {m.result_name: m.sense for m in scenario.model.all_metrics}
-    logged = [resolve_metric(scenario, name.strip(), "--log") for name in text.split(",")]
-    for name in logged:
-        if name not in metrics or senses[name] != "min":
-            raise ParetoError(f"--log: expected objectives to minimise among {', '.join(metrics)}, "
-                              f"got {name!r}")
-    return logged
-
-
-def check_seeds(seed, seeds) -> None:
-    from formation.pareto import ParetoError
-
-    if seed + seeds - 1 > PYMOO_SEED.max:
-        raise ParetoError(f"--seeds: expected SEED + K - 1 <= {PYMOO_SEED.max} (pymoo's seed range), "
-                          f"got {seed} + {seeds} - 1")
-
-
-def check_reference(reference_point, metrics) -> None:
-    from formation.pareto import ParetoError
-
-    if reference_point is not None and len(reference_point) != len(metrics):
-        raise ParetoError(f"--reference-point: expected {len(metrics)} numbers (one per objective: "
-                          f"{', '.join(metrics)}), got {len(reference_point)}")
-
-
-def summarise(front, scenario) -> dict:
-    points = [{"design": [float(x) for x in d],
-               "objectives": {name: float(v) for name, v in zip(front.objectives, row)}}
-              for d, row in zip(front.design, front.values)]
-    return {"scenario": scenario.name, "objectives": front.objectives, "senses": front.senses,
-            "evaluations": front.evaluations, "front": points,
-            "knee": front.knee if len(points) else None,
-            "hypervolume": front.hypervolume[-1] if front.hypervolume else 0.0,
-            "hypervolume_history": front.hypervolume,
-            "reference_point": [float(v) for v in front.reference_in_own_sense()]}
 
 
 def print_front(report: dict) -> None:
@@ -258,42 +134,3 @@ def _number(value) -> str:
 
 def _range(spread: dict) -> str:
     return f"{_number(spread['min'])}-{_number(spread['max'])}"
-
-
-def write_study(out: Path, scenario, front, report: dict, marks, history: bool = True) -> None:
-    """front.csv, front-NNN.yaml per point, hypervolume.csv (``history``), front.png, pareto.json (atomic)."""
-    import yaml
-
-    from formation.output import save_figure, write_json, write_text
-    from formation.plotting import plot_front
-
-    out.mkdir(parents=True, exist_ok=True)
-    names = scenario.design.names
-    lines = [",".join(["point", *names, *front.objectives, "knee"])]
-    for i, (d, row) in enumerate(zip(front.design, front.values)):
-        lines.append(",".join([str(i), *map(repr, d.tolist()), *map(repr, row.tolist()),
-                               "1" if i == front.knee else "0"]))
-        write_text(out / f"front-{i:03d}.yaml", f"# front point {i}: "
-                   + ", ".join(f"{n} = {v:.6g}" for n, v in zip(front.objectives, row)) + "\n"
-                   + yaml.safe_dump(scenario.with_design(d), sort_keys=False))
-    write_text(out / "front.csv", "\n".join(lines) + "\n")
-    if history:
-        write_text(out / "hypervolume.csv", "checkpoint,evaluations,hypervolume\n" + "".join(
-            f"{g + 1},{n},{hv!r}\n" for g, (n, hv) in enumerate(zip(front.checkpoints, front.hypervolume))))
-    write_json(out / "pareto.json", report)
-    save_figure(plot_front(front, scenario, _marked(scenario, marks)), out / "front.png")
-
-
-def _marked(scenario, marks) -> list[tuple[str, dict]]:
-    """Points to mark, simulated: the scenario's references and each --mark file's design."""
-    from formation.api import simulate
-    from formation.scenario import load_scenario
-
-    labelled = [(ref["label"], ref["design"]) for ref in scenario.references]
-    for path in marks:
-        label = Path(path).parent.name or Path(path).stem
-        labelled.append((label, load_scenario(path).design.initial.tolist()))
-    if not labelled:
-        return []
-    result = simulate(scenario, [design for _, design in labelled])
-    return [(label, result.row(i)) for i, (label, _) in enumerate(labelled)]

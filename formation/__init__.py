@@ -33,6 +33,8 @@ _EXPORTS = {
     "optimize": "formation.studies",
     "compare": "formation.studies",
     "open_run": "formation.studies",
+    "pareto": "formation.pareto_study",
+    "analyze": "formation.studies",
     "StudyReport": "formation.studies",
     "RunRecord": "formation.studies",
     "FormationError": "formation.errors",

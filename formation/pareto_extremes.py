@@ -13,7 +13,7 @@ few of them and are found late or not at all. A study therefore begins with
    the budget; its evaluations are the study's like any other.
 
 The multi-objective algorithm then starts from the non-dominated designs
-found so far (:mod:`formation.pareto`).
+found so far (:mod:`formation.front`).
 """
 
 from __future__ import annotations

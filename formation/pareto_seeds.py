@@ -1,6 +1,6 @@
 """A Pareto study over several seeds: how far its ends and hypervolume depend on the seed.
 
-Each seed is one :func:`~formation.pareto.run_pareto` study (recorded in its
+Each seed is one :func:`~formation.front.run_pareto` study (recorded in its
 own run directory when one is given). Their hypervolumes are taken against
 one reference point shared by every seed, just worse than every feasible
 point any seed evaluated unless the caller gives one, so they can be
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .pareto import Front, StudyRecord, _front, _minimised, _reference_point, knee_point, non_dominated
-from .pareto import pareto_spec, run_pareto
+from .front import Front, StudyRecord, _front, _minimised, _reference_point, knee_point, non_dominated
+from .front import pareto_spec, run_pareto
 
 
 @dataclass
@@ -99,7 +99,7 @@ def run_pareto_seeds(scenario, objectives, budget: int, seeds, pop_size: int = 1
     Parameters
     ----------
     scenario, objectives, budget, pop_size, floors, listeners
-        As :func:`formation.pareto.run_pareto`.
+        As :func:`formation.front.run_pareto`.
     seeds : sequence of int
     out : Path, optional
         Each seed's evaluations go to ``out / f"seed-{seed}"`` (a run directory,
@@ -109,7 +109,7 @@ def run_pareto_seeds(scenario, objectives, budget: int, seeds, pop_size: int = 1
         feasible point of every seed).
     **options
         ``spec``, ``executor``, ``initial``, ``extremes``, ``log_objectives``
-        of :func:`formation.pareto.run_pareto`.
+        of :func:`formation.front.run_pareto`.
 
     Returns
     -------
@@ -142,7 +142,7 @@ def spread_of(records, evaluations, seeds, reference_point=None) -> SeedSpread:
 
 def union_front(fronts, reference) -> Front:
     """The non-dominated set of several fronts, sorted by the first objective."""
-    from .pareto import hypervolume
+    from .front import hypervolume
 
     first = fronts[0]
     design = np.concatenate([f.design for f in fronts])

@@ -25,7 +25,7 @@ def plot_front(front, scenario, marked=(), ax=None):
 
     Parameters
     ----------
-    front : formation.pareto.Front
+    front : formation.front.Front
     scenario : Scenario
         For the metrics' units.
     marked : sequence of (str, dict)

@@ -117,8 +117,8 @@ def test_aliases_are_canonical(alias):
 
 
 def test_every_parser_reports_the_result_name(paper):
-    from formation.cli.pareto import parse_constraints
-    from formation.pareto import resolve_metric, resolve_objectives
+    from formation.pareto_study import parse_constraints
+    from formation.front import resolve_metric, resolve_objectives
 
     assert resolve_metric(paper, "clearance") == "min_obstacle_distance"
     assert resolve_objectives(paper, ["settling-time", "obstacle_clearance"]) == [

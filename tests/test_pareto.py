@@ -9,7 +9,7 @@ from click.testing import CliRunner
 import formation
 from formation.cli.main import formation as cli
 from formation.cli.main import main
-from formation.pareto import ParetoError, knee_point, non_dominated, resolve_objectives, run_pareto
+from formation.front import ParetoError, knee_point, non_dominated, resolve_objectives, run_pareto
 
 OBJECTIVES = ["settling_time", "min_obstacle_distance"]
 
@@ -119,7 +119,7 @@ def test_an_extreme_search_gets_its_share_of_the_budget(capped):
 
 
 def test_seeds_share_one_reference_point(capped):
-    from formation.pareto import hypervolume
+    from formation.front import hypervolume
     from formation.pareto_seeds import run_pareto_seeds
 
     spread, records = run_pareto_seeds(capped, OBJECTIVES, budget=100, seeds=[0, 1], pop_size=12)

@@ -64,3 +64,36 @@ def test_compare_from_python_equals_the_cli():
         assert ours["per_seed"] == theirs["per_seed"]
         assert ours["best_design"] == theirs["best_design"]
     assert set(table["histories"]) == {"random-search", "ga"}
+
+
+def test_pareto_from_python_equals_the_cli(tmp_path):
+    scenario = formation.load_scenario("paper")
+    ours = formation.pareto(scenario, ["settling_time", "obstacle_clearance"], budget=120,
+                            seed=1, pop_size=20, constraints=["final_leader_distance<=30"],
+                            out=tmp_path / "py")
+    code, out = run("pareto", "paper", "--objectives", "settling_time,obstacle_clearance",
+                    "--budget", "120", "--seed", "1", "--pop-size", "20", "--constraint",
+                    "final_leader_distance<=30", "--out", str(tmp_path / "cli"), "--json")
+    assert code == 0
+    cli = json.loads(out)
+    assert cli == json.loads(json.dumps(ours))
+    assert ours["objectives"] == ["settling_time", "min_obstacle_distance"]
+    record = formation.open_run(tmp_path / "cli")
+    assert record.kind == "pareto"
+    assert record.result == cli
+    rows = np.column_stack([record.evaluations[name] for name in scenario.design.names])
+    assert 100 <= len(rows) <= 120 and len({tuple(r) for r in rows}) == len(rows)  # repeats once
+
+
+def test_analyze_from_python_equals_the_cli(tmp_path):
+    scenario = formation.load_scenario("paper")
+    fmincon = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
+    analysis = formation.analyze(scenario, fmincon, settling=False)
+    code, out = run("analyze", "paper", "--design", ",".join(map(str, fmincon)), "--no-settling",
+                    "--json")
+    assert code == 0
+    from formation.output import to_json
+
+    assert json.loads(out) == json.loads(to_json(analysis.document))   # strict JSON: nan -> null
+    written = formation.analyze(scenario, fmincon, settling=False, out=tmp_path / "a")
+    assert formation.open_run(tmp_path / "a").result == json.loads(to_json(written.document))
