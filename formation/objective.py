@@ -64,6 +64,17 @@ class Bound:
     max: float | None = None
 
 
+def bound_labels(bounds, suffix: str = "") -> list[str]:
+    """One label per constraint column of ``bounds``: ``metric >= min``, ``metric <= max``."""
+    labels = []
+    for bound in bounds:
+        if bound.min is not None:
+            labels.append(f"{bound.metric} >= {bound.min:g}{suffix}")
+        if bound.max is not None:
+            labels.append(f"{bound.metric} <= {bound.max:g}{suffix}")
+    return labels
+
+
 @dataclass(frozen=True)
 class ObjectiveSpec:
     """What to minimise and how failures count (see module docstring)."""

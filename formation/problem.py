@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .api import simulate
-from .objective import ObjectiveSpec
+from .objective import ObjectiveSpec, bound_labels
 from .scenario import Scenario
 
 
@@ -179,12 +179,7 @@ class Problem:
         names = [f"{c.reason} margin" if c.margin is not None else c.reason
                  for c in self.scenario.model.checks]
         names.append("settled")
-        for bound in self.spec.constraints:
-            if bound.min is not None:
-                names.append(f"{bound.metric} >= {bound.min:g}")
-            if bound.max is not None:
-                names.append(f"{bound.metric} <= {bound.max:g}")
-        return names
+        return names + bound_labels(self.spec.constraints)
 
     @property
     def remaining(self) -> float:

@@ -26,6 +26,7 @@ import time
 import numpy as np
 
 from .draws import DrawSet, tighter_cap
+from .objective import bound_labels
 from .problem import Evaluation
 from .robust import NEVER_SETTLED, Statistic, check_robust, draw_failures
 
@@ -80,12 +81,7 @@ class RobustEvaluator:
             return []
         names = [f"failure rate <= {self.robust.max_failure_rate:g}"]
         names += [f"{c.reason} (worst admissible draw)" for c in self.checks]
-        for bound in self.spec.constraints:
-            if bound.min is not None:
-                names.append(f"{bound.metric} >= {bound.min:g} (worst admissible draw)")
-            if bound.max is not None:
-                names.append(f"{bound.metric} <= {bound.max:g} (worst admissible draw)")
-        return names
+        return names + bound_labels(self.spec.constraints, " (worst admissible draw)")
 
     # -- evaluation ----------------------------------------------------------------
     def evaluate(self, design: np.ndarray, incumbent: float | None = None) -> Evaluation:

@@ -11,27 +11,18 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 import formation
 from formation import output, plotting
-from formation.cli.main import COMMANDS, main
+from formation.cli.main import COMMANDS
 from formation.registry import Entry, Registry
+from cli_runner import run
 
 FMINCON = "24.0777,0.0021,66.2946,16.8299,22.0434,50.8013"
 """The paper's Table 1 design: settles in 34.0 s, closest agents 2.1037 m."""
 
 RUN_FILES = ("result.json", "trajectory.npz", "trajectory.csv", "scenario.yaml", "paths.png",
              "error.png")
-
-
-def run(*args: str) -> tuple[int, str, str]:
-    """Run ``formation ARGS`` in-process through :func:`main`; return (code, stdout, stderr)."""
-    with CliRunner().isolation() as (stdout, stderr, _):
-        code = main(list(args))
-    out, err = stdout.getvalue().decode(), stderr.getvalue().decode()
-    assert "Traceback" not in err
-    return code, out, err
 
 
 def executable() -> list[str]:

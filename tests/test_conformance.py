@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import formation.testing as kit
-from formation.interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, Leader,
+from formation.interfaces import (ControllerTerm, Dynamics, FailureCheck, Leader,
                                   Limits, Metric, Obstacle, SettlingMetric)
 from formation.params import REQUIRED, Param
 from formation.plugins.dynamics import DoubleIntegrator

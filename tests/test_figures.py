@@ -13,31 +13,22 @@ from pathlib import Path
 import matplotlib.image
 import numpy as np
 import pytest
-from click.testing import CliRunner
 from PIL import Image
 
 import formation
-from formation.cli.main import main
 from formation.figures.canvas import timeline
 from formation.figures.convergence import convergence_figure
 from formation.figures.error import error_figure
 from formation.figures.field import obstacle_potential
 from formation.figures.paths import plot_paths
 from formation.output import save_figure
+from cli_runner import run
 
 DATA = Path(__file__).parent / "data"
 FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
 GA = [91.9202, 1.5019, 82.4238, 14.4036, 34.2422, 409.6430]
 SHORT = {"time.horizon": 40.0}
 PNG = b"\x89PNG\r\n\x1a\n"
-
-
-def run(*args: str) -> tuple[int, str, str]:
-    with CliRunner().isolation() as (stdout, stderr, _):
-        code = main(list(args))
-    out, err = stdout.getvalue().decode(), stderr.getvalue().decode()
-    assert "Traceback" not in err
-    return code, out, err
 
 
 def assert_png(path: Path) -> np.ndarray:

@@ -9,20 +9,11 @@ from pathlib import Path
 
 import matplotlib.image
 import pytest
-from click.testing import CliRunner
 
-from formation.cli.main import main
+from cli_runner import run
 
 FMINCON = "24.0777,0.0021,66.2946,16.8299,22.0434,50.8013"
 GA = "91.9202,1.5019,82.4238,14.4036,34.2422,409.643"
-
-
-def run(*args: str) -> tuple[int, str, str]:
-    with CliRunner().isolation() as (stdout, stderr, _):
-        code = main(list(args))
-    out, err = stdout.getvalue().decode(), stderr.getvalue().decode()
-    assert "Traceback" not in err
-    return code, out, err
 
 
 class Page(HTMLParser):

@@ -5,22 +5,13 @@ from __future__ import annotations
 import csv
 import json
 
-from click.testing import CliRunner
 
 import formation
-from formation.cli.main import main
+from cli_runner import run
 
 FMINCON = "24.0777,0.0021,66.2946,16.8299,22.0434,50.8013"
 GA = "91.9202,1.5019,82.4238,14.4036,34.2422,409.6430"
 NOISE = "agents.initial.velocity_noise.values"
-
-
-def run(*args: str) -> tuple[int, str, str]:
-    with CliRunner().isolation() as (stdout, stderr, _):
-        code = main(list(args))
-    out, err = stdout.getvalue().decode(), stderr.getvalue().decode()
-    assert "Traceback" not in err
-    return code, out, err
 
 
 def test_evaluate_json_draws_resimulate_with_set():

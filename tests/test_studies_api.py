@@ -5,17 +5,9 @@ from __future__ import annotations
 import json
 
 import numpy as np
-from click.testing import CliRunner
 
 import formation
-from formation.cli.main import main
-
-
-def run(*args: str) -> tuple[int, str]:
-    with CliRunner().isolation() as (stdout, stderr, _):
-        code = main(list(args))
-    assert "Traceback" not in stderr.getvalue().decode()
-    return code, stdout.getvalue().decode()
+from cli_runner import run
 
 
 def without_wall_time(summary: dict) -> dict:
@@ -26,7 +18,7 @@ def test_optimize_from_python_equals_the_cli(tmp_path):
     scenario = formation.load_scenario("paper")
     study = formation.optimize(scenario, method="ga", budget=60, seed=3,
                                options={"pop_size": 20}, out=tmp_path / "py")
-    code, out = run("optimize", "paper", "--method", "ga", "--budget", "60", "--seed", "3",
+    code, out, _ = run("optimize", "paper", "--method", "ga", "--budget", "60", "--seed", "3",
                     "--option", "pop_size=20", "--out", str(tmp_path / "cli"), "--json")
     assert code == 0
     cli = json.loads(out)
@@ -46,7 +38,7 @@ def test_robust_optimize_from_python_equals_the_cli():
     scenario = formation.load_scenario("paper")
     study = formation.optimize(scenario, method="random-search", budget=10,
                                options={"batch": 5}, robust="worst", draws=3)
-    code, out = run("optimize", "paper", "--method", "random-search", "--budget", "10",
+    code, out, _ = run("optimize", "paper", "--method", "random-search", "--budget", "10",
                     "--option", "batch=5", "--robust", "worst", "--draws", "3", "--json")
     assert code == 0
     assert json.loads(out)["best_objective"] == study.best_objective
@@ -56,7 +48,7 @@ def test_robust_optimize_from_python_equals_the_cli():
 def test_compare_from_python_equals_the_cli():
     scenario = formation.load_scenario("paper")
     table = formation.compare(scenario, ["random-search", "ga"], budget=30, seeds=2)
-    code, out = run("compare", "paper", "--methods", "random-search,ga", "--budget", "30",
+    code, out, _ = run("compare", "paper", "--methods", "random-search,ga", "--budget", "30",
                     "--seeds", "2", "--json")
     assert code == 0
     cli = json.loads(out)
@@ -71,7 +63,7 @@ def test_pareto_from_python_equals_the_cli(tmp_path):
     ours = formation.pareto(scenario, ["settling_time", "obstacle_clearance"], budget=120,
                             seed=1, pop_size=20, constraints=["final_leader_distance<=30"],
                             out=tmp_path / "py")
-    code, out = run("pareto", "paper", "--objectives", "settling_time,obstacle_clearance",
+    code, out, _ = run("pareto", "paper", "--objectives", "settling_time,obstacle_clearance",
                     "--budget", "120", "--seed", "1", "--pop-size", "20", "--constraint",
                     "final_leader_distance<=30", "--out", str(tmp_path / "cli"), "--json")
     assert code == 0
@@ -89,7 +81,7 @@ def test_analyze_from_python_equals_the_cli(tmp_path):
     scenario = formation.load_scenario("paper")
     fmincon = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
     analysis = formation.analyze(scenario, fmincon, settling=False)
-    code, out = run("analyze", "paper", "--design", ",".join(map(str, fmincon)), "--no-settling",
+    code, out, _ = run("analyze", "paper", "--design", ",".join(map(str, fmincon)), "--no-settling",
                     "--json")
     assert code == 0
     from formation.output import to_json

@@ -341,7 +341,6 @@ def loop_margins(lin: Linearisation, agent: int = 0, axis: int = 0) -> dict:
     """
     import control
 
-    n = lin.d_r.shape[0]
     if not 0 <= agent < lin.agents or not 0 <= axis < lin.dim:
         raise ValueError(f"channel: expected agent < {lin.agents} and axis < {lin.dim}")
     c = agent * lin.dim + axis
