@@ -162,7 +162,8 @@ def test_a_stale_lock_is_removed_with_a_note(tmp_path, capped, capsys):
 def start(out: Path, budget: int) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "formation.cli.main", "optimize", "paper", "--method", "ga",
                              "--budget", str(budget), "--out", str(out)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=out.parent)  # not the checkout: its formation/ would shadow the install
 
 
 def wait_for_records(out: Path, process: subprocess.Popen, timeout: float = 120.0) -> None:
