@@ -55,7 +55,10 @@ def compare(scenario, methods, budget, seeds, options, prefilter, robust, draws,
     if as_json:
         echo_json(document)
     else:
-        print_table(document["methods"], loaded.objective.metric, budget, seeds)
+        robust = document["robust"]
+        metric = loaded.objective.metric if robust is None else (
+            f"{robust['statistic']} {loaded.objective.metric} of {robust['draws'] or 'the'} draws")
+        print_table(document["methods"], metric, budget, seeds)
 
 
 def parse_method_options(items, methods: list[str]) -> dict:
