@@ -7,7 +7,8 @@ from typing import Any
 
 import numpy as np
 
-from .engine import Outcome, Trace, run
+from .backends import NumpyBackend, choose
+from .engine import Outcome, Trace
 from .errors import FormationTypeError
 from .scenario import Scenario
 
@@ -86,7 +87,7 @@ def _scalar(value) -> float | None:
 
 
 def simulate(scenario: Scenario, design=None, record: bool = False,
-             executor=None) -> SimulationResult:
+             executor=None, backend: str | None = None) -> SimulationResult:
     """Simulate one or many design vectors on a scenario in one batched pass.
 
     Parameters
@@ -100,6 +101,10 @@ def simulate(scenario: Scenario, design=None, record: bool = False,
     executor : Executor, optional
         Where to run the batch (:mod:`formation.executors`; default: this
         process). Results do not depend on it. Not with ``record``.
+    backend : {"auto", "numpy", "compiled"}, optional
+        What simulates the batch (:func:`formation.backends.choose`; default:
+        the compiled kernels when every component has one, unless
+        ``FORMATION_ENGINE=numpy``). Recording always runs numpy.
 
     Returns
     -------
@@ -116,9 +121,12 @@ def simulate(scenario: Scenario, design=None, record: bool = False,
     if executor is not None and not record:
         from .executors import job_for
 
-        outcome: Outcome = executor.run([job_for(scenario, batch)])[0]
+        outcome: Outcome = executor.run([job_for(scenario, batch, backend=backend)])[0]
+    elif record:
+        outcome = NumpyBackend().run(scenario.model, scenario.candidate_params(batch), record=True)
     else:
-        outcome = run(scenario.model, scenario.candidate_params(batch), record=record)
+        outcome = choose(scenario.model, backend).run(scenario.model,
+                                                      scenario.candidate_params(batch))
     feasible = np.array([f is None for f in outcome.failure])
     units = {m.result_name: m.unit for m in scenario.model.all_metrics}
     return SimulationResult(batch, outcome.metrics, feasible, outcome.failure, outcome.settled,

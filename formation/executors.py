@@ -61,6 +61,9 @@ class Job:
         Stop a row once its settling time reaches this (s).
     scenario : Scenario or None
         The built scenario, when the caller has it (never sent to a worker).
+    backend : str or None
+        ``numpy``, ``compiled`` or ``auto`` (:func:`formation.backends.choose`;
+        ``None``: the environment's choice).
     """
 
     tree: dict
@@ -70,6 +73,7 @@ class Job:
     initial_velocities: np.ndarray | None = None
     settling_cap: float | None = None
     scenario: Any = None
+    backend: str | None = None
 
     def __len__(self) -> int:
         return len(self.design)
@@ -92,11 +96,12 @@ class Job:
         return state
 
 
-def job_for(scenario, design: np.ndarray, positions=None, velocities=None) -> Job:
+def job_for(scenario, design: np.ndarray, positions=None, velocities=None,
+            backend: str | None = None) -> Job:
     """A job simulating ``design`` ``(R, n)`` on ``scenario`` (initial states optional)."""
     tree = {k: v for k, v in scenario.tree.items() if k != "uncertainty"}
     return Job(tree, scenario.source, np.asarray(design, dtype=np.float64), positions, velocities,
-               scenario.model.settling_cap, scenario)
+               scenario.model.settling_cap, scenario, backend)
 
 
 _SCENARIOS: dict[str, Any] = {}
@@ -104,8 +109,8 @@ _SCENARIOS: dict[str, Any] = {}
 
 
 def run_job(job: Job, threads: int | None = None) -> Outcome:
-    """Simulate every row of ``job`` (the function a worker runs)."""
-    from .engine import run
+    """Simulate every row of ``job`` on its backend (the function a worker runs)."""
+    from .backends import choose
 
     scenario = job.scenario
     if scenario is None:
@@ -122,7 +127,7 @@ def run_job(job: Job, threads: int | None = None) -> Outcome:
                        initial_velocities=job.initial_velocities)
     model = dataclasses.replace(model, **changes)
     params = scenario.candidate_params(scenario.design.as_batch(job.design))
-    return run(model, params, threads=threads)
+    return choose(model, job.backend, threads).run(model, params)
 
 
 def run_job_serial(job: Job) -> Outcome:

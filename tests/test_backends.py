@@ -1,0 +1,53 @@
+"""Backends as objects: numpy and compiled behind one protocol, chosen outside the engine."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import formation
+from formation.backends import CompiledBackend, NumpyBackend, choose
+from formation.executors import InProcess
+
+FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
+
+
+def test_both_backends_give_the_same_numbers():
+    scenario = formation.load_scenario("paper")
+    params = scenario.candidate_params(scenario.design.as_batch([FMINCON, scenario.design.initial]))
+    slow = NumpyBackend().run(scenario.model, params)
+    fast = CompiledBackend(threads=1).run(scenario.model, params)
+    for name in slow.metrics:
+        np.testing.assert_array_equal(fast.metrics[name], slow.metrics[name])   # bit for bit
+    assert fast.failure == slow.failure
+    assert fast.metrics["settling_time"][0] == pytest.approx(34.0)
+
+
+def test_choose_prefers_compiled_and_honours_names_and_the_environment(monkeypatch):
+    model = formation.load_scenario("paper").model
+    monkeypatch.delenv("FORMATION_ENGINE", raising=False)
+    assert isinstance(choose(model), CompiledBackend)
+    assert isinstance(choose(model, "numpy"), NumpyBackend)
+    assert isinstance(choose(model, "fast"), CompiledBackend)        # the older name
+    monkeypatch.setenv("FORMATION_ENGINE", "numpy")
+    assert isinstance(choose(model), NumpyBackend)
+    assert isinstance(choose(model, "compiled"), CompiledBackend)    # a name beats the variable
+    with pytest.raises(ValueError, match="expected one of auto, numpy, compiled"):
+        choose(model, "cuda")
+
+
+def test_a_model_without_kernels_falls_back_or_is_refused_by_name():
+    model = formation.load_scenario("olfati-vs-paper").model
+    assert CompiledBackend().unsupported(model)
+    assert isinstance(choose(model), NumpyBackend)
+    with pytest.raises(ValueError, match="has no fast-path kernel"):
+        choose(model, "compiled")
+
+
+def test_the_backend_travels_with_the_job_to_any_executor():
+    scenario = formation.load_scenario("paper")
+    compiled = formation.simulate(scenario, FMINCON, executor=InProcess(), backend="compiled")
+    numpy = formation.simulate(scenario, FMINCON, executor=InProcess(), backend="numpy")
+    assert compiled.settling_time[0] == numpy.settling_time[0] == pytest.approx(34.0)
+    with pytest.raises(ValueError, match="compiled backend cannot run"):
+        formation.simulate(formation.load_scenario("olfati-vs-paper"), None, backend="compiled")
