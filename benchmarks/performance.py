@@ -10,7 +10,7 @@ uniform within the paper's bounds:
 1. Simulation cost at batch sizes 1, 64 and 1 024 (the first 8, 64 and 1 024
    designs; every path of a row simulates the same designs): the fast path
    (``formation.fast.run``, what ``formation.simulate`` runs, on one thread
-   and on all), the numpy path (``engine="numpy"``) and the compiled
+   and on all), the numpy path (``formation.engine.run``) and the compiled
    reference (benchmarks/paper_loops.py: a plain numba loop of the paper's
    model, one candidate at a time, asserted to reproduce 141.9 / 34.0 /
    34.7 s). Each path stops every candidate at its own outcome, so a row's
@@ -116,7 +116,7 @@ def numpy_batches(scenario, designs, batch: int):
     steps = []
     for i in range(0, len(designs), batch):
         params = scenario.candidate_params(scenario.design.as_batch(designs[i:i + batch]))
-        steps.append(engine.run(scenario.model, params, engine="numpy").steps)
+        steps.append(engine.run(scenario.model, params).steps)
     return np.concatenate(steps)
 
 
@@ -413,7 +413,7 @@ def main(argv=None) -> int:
                lambda: end_to_end_one(scenario, "interior-point", 300, args.seed))]
     if not quick:
         phases[1:1] = [("numpy path, batch 64", lambda: engine.run(
-            scenario.model, scenario.candidate_params(designs[:64]), engine="numpy"))]
+            scenario.model, scenario.candidate_params(designs[:64])))]
         phases.append(("GA, 10 000 evaluations",
                        lambda: end_to_end_one(scenario, "ga", 10_000, args.seed)))
     print("\n4. memory peak per phase")

@@ -29,7 +29,7 @@ import numpy as np
 
 import formation
 from formation.draws import DrawSet
-from formation.engine import run
+from formation.backends import choose
 from formation.executors import DaskExecutor, InProcess, ProcessPool
 from formation.robust import RobustSpec
 from formation.study import run_study
@@ -54,7 +54,7 @@ def cost_per_simulation(scenario, candidates: int, draws: int, repeat: int) -> N
     robust_time, robust = best_of(repeat, lambda: draw_set.run(design))
     rows = np.repeat(design, draws, axis=0)
     params = scenario.candidate_params(rows)
-    nominal_time, nominal = best_of(repeat, lambda: run(scenario.model, params))
+    nominal_time, nominal = best_of(repeat, lambda: choose(scenario.model).run(scenario.model, params))
     total = candidates * draws
     robust_steps, nominal_steps = int(robust.steps.sum()), int(nominal.steps.sum())
     print(f"1. cost per simulation, {candidates} candidates x {draws} draws = {total} rows, "

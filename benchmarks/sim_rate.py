@@ -12,7 +12,7 @@ Usage::
                                   [--designs 8] [--scenario paper]
                                   [--engines numpy,fast]
 
-Each engine (``formation.engine.run(..., engine=...)``: ``numpy``, the
+Each backend (``formation.backends.choose(model, name)``: ``numpy``, the
 batched numpy loop; ``fast``, the compiled path of ``formation.fast``;
 ``auto``, what ``formation.simulate`` picks) is timed on the same designs.
 
@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 import formation
-from formation.engine import ENGINES, run
+from formation.backends import NAMES as ENGINES, choose
 
 
 def parse_batches(text: str) -> list[int]:
@@ -49,7 +49,7 @@ def parse_batches(text: str) -> list[int]:
 def simulate(scenario, designs: np.ndarray, engine: str):
     """What :func:`formation.simulate` does, with the engine chosen (no result packaging)."""
     params = scenario.candidate_params(scenario.design.as_batch(designs))
-    return run(scenario.model, params, engine=engine)
+    return choose(scenario.model, engine).run(scenario.model, params)
 
 
 def measure(scenario, designs: np.ndarray, batch: int, repeat: int, engine: str) -> dict:
@@ -111,8 +111,8 @@ def main(argv=None) -> int:
     parser.add_argument("--designs", type=int, default=8,
                         help="at least this many designs per batch size (default: 8)")
     parser.add_argument("--scenario", default="paper", help="scenario file or bundled name (default: paper)")
-    parser.add_argument("--engines", default="numpy,fast",
-                        help=f"comma-separated engines among {', '.join(ENGINES)} (default: numpy,fast)")
+    parser.add_argument("--engines", default="numpy,compiled",
+                        help=f"comma-separated engines among {', '.join(ENGINES)} (default: numpy,compiled)")
     args = parser.parse_args(argv)
     if args.repeat < 1 or args.designs < 1:
         parser.error("--repeat and --designs must be at least 1")
@@ -129,7 +129,7 @@ def main(argv=None) -> int:
     print(f"scenario {scenario.source}: {scenario.agents} agents, "
           f"dt {scenario.model.dt:g} s, horizon {scenario.model.steps} steps, order {scenario.model.order}")
     print(f"designs uniform in the design bounds, seed {args.seed}; fastest of {args.repeat}")
-    if "fast" in engines or "auto" in engines:
+    if "compiled" in engines or "auto" in engines:
         try:
             from formation import fast
             print(f"fast path: numba {fast.numba.__version__ if fast.numba else 'missing'}, "

@@ -59,7 +59,7 @@ class NumpyBackend(Backend):
     def run(self, model, params, record: bool = False):
         from .engine import run
 
-        return run(model, params, record=record, engine="numpy")
+        return run(model, params, record=record)
 
 
 class CompiledBackend(Backend):

@@ -26,7 +26,6 @@ Step orders
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -36,7 +35,6 @@ from .interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, L
                          Metric, Obstacle, SettlingMetric, StepContext)
 
 ORDERS = ("paper", "standard")
-ENGINES = ("auto", "numpy", "fast")
 
 
 @dataclass
@@ -316,9 +314,11 @@ class _Run:
         self.metric_states = [{k: v[keep] for k, v in s.items()} for s in self.metric_states]
 
 
-def run(model: Model, params: CandidateParams, record: bool = False,
-        engine: str = "auto", threads: int | None = None) -> Outcome:
-    """Simulate every candidate of ``params`` on ``model``.
+def run(model: Model, params: CandidateParams, record: bool = False) -> Outcome:
+    """Simulate every candidate of ``params`` on ``model`` with the batched numpy loop.
+
+    The compiled kernels are another backend (:mod:`formation.backends`),
+    chosen by the API layer, not here.
 
     Parameters
     ----------
@@ -328,14 +328,6 @@ def run(model: Model, params: CandidateParams, record: bool = False,
     record : bool
         Keep every observed step of every candidate (memory grows with
         ``steps * B * A * D``).
-    engine : {"auto", "numpy", "fast"}
-        ``auto``: the compiled fast path (:mod:`formation.fast`) when nothing
-        is recorded, every component has a kernel and the environment
-        variable ``FORMATION_ENGINE`` is not ``numpy``; else this numpy path.
-        ``fast``: the compiled path or a ``ValueError`` naming what has no
-        kernel. ``numpy``: always this path.
-    threads : int, optional
-        Threads of the compiled path (default: all); results do not depend on it.
 
     Returns
     -------
@@ -343,19 +335,6 @@ def run(model: Model, params: CandidateParams, record: bool = False,
     """
     if model.order not in ORDERS:
         raise ValueError(f"order must be one of {ORDERS}, got {model.order!r}")
-    # --- fast-path dispatch (formation/fast/) -----------------------------------
-    if engine not in ENGINES:
-        raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
-    if engine == "fast" and record:
-        raise ValueError("engine='fast' does not record traces; use engine='numpy' with "
-                         "record=True")
-    if engine == "fast" or (engine == "auto" and not record
-                            and os.environ.get("FORMATION_ENGINE", "").strip().lower() != "numpy"):
-        from . import fast
-
-        if engine == "fast" or fast.supports(model):
-            return fast.run(model, params, threads)  # raises ValueError naming a component without a kernel
-    # --- end of fast-path dispatch ----------------------------------------------
     blame = _Blame()
     try:
         return _run_numpy(model, params, record, blame)

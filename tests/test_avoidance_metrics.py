@@ -15,6 +15,7 @@ import pytest
 
 import formation
 from formation import engine, fast
+from formation.backends import CompiledBackend, choose
 from formation.plugins.metrics import AvoidanceAgentDistance
 from formation.testing import make_run
 from formation.testing.contexts import circle, context
@@ -110,7 +111,7 @@ def same_trajectory_for_every_switch(name, trigger):
     scenario = formation.load_scenario(name, overrides={
         "controller.gains.cruise": FMINCON_GAINS, "settling.trigger": trigger})
     designs = np.array([FMINCON[:5] + [x6] for x6 in SWITCH_DISTANCES])
-    return engine.run(scenario.model, scenario.candidate_params(designs), engine="numpy")
+    return engine.run(scenario.model, scenario.candidate_params(designs))
 
 
 def test_the_passage_clock_and_window_do_not_move_with_x6():
@@ -136,8 +137,8 @@ def test_the_papers_closest_pair_is_the_initial_square_and_the_window_sees_more(
         "metrics": [{"kind": "avoidance-agent-distance", "opens_within": 30.0}]})
     short = formation.load_scenario("paper", overrides={"time.horizon": 0.3})
     designs = np.array([ref["design"] for ref in paper.references])
-    whole = engine.run(paper.model, paper.candidate_params(designs))
-    start = engine.run(short.model, short.candidate_params(designs))
+    whole = choose(paper.model).run(paper.model, paper.candidate_params(designs))
+    start = choose(short.model).run(short.model, short.candidate_params(designs))
     assert np.array_equal(whole.metrics["min_agent_distance"], start.metrics["min_agent_distance"])
     window = whole.metrics["avoidance_agent_distance"]
     assert np.all(window > whole.metrics["min_agent_distance"] + 0.5)
@@ -148,8 +149,7 @@ def test_the_papers_closest_pair_is_the_initial_square_and_the_window_sees_more(
 
 def both(scenario, designs):
     params = scenario.candidate_params(designs)
-    return (engine.run(scenario.model, params, engine="numpy"),
-            engine.run(scenario.model, params, engine="fast"))
+    return (engine.run(scenario.model, params), CompiledBackend().run(scenario.model, params))
 
 
 def assert_identical(a, b):

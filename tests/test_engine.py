@@ -1,6 +1,6 @@
 """The batched engine on the paper scenario: published numbers, batching, failures, traces.
 
-Engine semantics are checked on both paths of :func:`formation.engine.run`:
+Engine semantics are checked on both backends (:mod:`formation.backends`):
 the numpy engine (compaction of finished candidates, traces) and the
 compiled fast path (when numba is installed); the API tests go through
 :func:`formation.simulate` as a user does.
@@ -15,6 +15,7 @@ import pytest
 
 import formation
 from formation import fast
+from formation.backends import choose
 from formation.engine import CandidateParams, Model, run
 from formation.plugins.metrics import formation_velocity_error
 
@@ -23,7 +24,7 @@ GA = [91.9202, 1.5019, 82.4238, 14.4036, 34.2422, 409.6430]
 NO_OBSTACLE_GAIN = [24.0777, 0.0021, 66.2946, 16.8299, 0.0, 50.8013]     # x5 = 0: hits the obstacle
 NO_REPULSION = [0.0, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]          # x1 = 0: agents collide
 
-ENGINES = ["numpy", pytest.param("fast", marks=pytest.mark.skipif(
+ENGINES = ["numpy", pytest.param("compiled", marks=pytest.mark.skipif(
     not fast.available(), reason="numba is not installed"))]
 
 
@@ -33,9 +34,11 @@ def engine(request) -> str:
 
 
 def simulate(scenario, design=None, engine="numpy", record=False):
-    """The engine's Outcome for raw design vectors, on the chosen engine."""
-    batch = scenario.design.as_batch(design)
-    return run(scenario.model, scenario.candidate_params(batch), record=record, engine=engine)
+    """The engine's Outcome for raw design vectors, on the chosen backend (numpy to record)."""
+    params = scenario.candidate_params(scenario.design.as_batch(design))
+    if record:
+        return run(scenario.model, params, record=True)
+    return choose(scenario.model, engine).run(scenario.model, params)
 
 
 def assert_same_candidate(batch, i, alone, j=0):
@@ -185,7 +188,7 @@ def test_duplicate_candidates_in_a_batch_agree(paper, engine):
 def test_settling_cap_stops_a_run_early(paper, engine):
     capped = dataclasses.replace(paper.model, settling_cap=10.0)
     params = paper.candidate_params(np.array([FMINCON, GA]))
-    outcome = run(capped, params, engine=engine)
+    outcome = choose(capped, engine).run(capped, params)
     assert not outcome.settled.any()
     assert np.isnan(outcome.metrics["settling_time"]).all()
     assert outcome.failure == [None, None]
@@ -277,9 +280,9 @@ def test_unknown_order_is_refused(paper):
         run(model, paper.candidate_params(paper.design.initial[None, :]))
 
 
-def test_unknown_engine_is_refused(paper):
-    with pytest.raises(ValueError, match="engine must be one of"):
-        run(paper.model, paper.candidate_params(paper.design.initial[None, :]), engine="gpu")
+def test_unknown_backend_is_refused(paper):
+    with pytest.raises(ValueError, match="backend: expected one of"):
+        choose(paper.model, "gpu")
 
 
 def test_candidate_params_need_an_array():
@@ -321,5 +324,5 @@ def test_what_components_see_matches_the_conformance_kit(paper):
     for order in ("paper", "standard"):
         model = dataclasses.replace(paper.model, terms={**paper.model.terms, "spy": SpyTerm()},
                                     checks=[*paper.model.checks, SpyCheck()], steps=30, order=order)
-        run(model, paper.candidate_params(np.array([FMINCON])), engine="numpy")
+        run(model, paper.candidate_params(np.array([FMINCON])))
     assert seen == {"term": {(True, True)}, "check": {(True, True, True)}}

@@ -19,6 +19,7 @@ import pytest
 
 import formation
 from formation import engine, fast
+from formation.backends import CompiledBackend, NumpyBackend, choose
 from formation.plugins.checks import AgentSeparation, FiniteState
 from formation.plugins.schedules import ConstantSchedule, HysteresisDistanceSwitch
 from formation.plugins.terms import LeaderVelocityMatch
@@ -38,7 +39,7 @@ def random_designs(scenario, n, seed=0):
 
 def both(model, params):
     """(numpy outcome, fast outcome) of one model and one batch."""
-    return (engine.run(model, params, engine="numpy"), engine.run(model, params, engine="fast"))
+    return NumpyBackend().run(model, params), CompiledBackend().run(model, params)
 
 
 def assert_agree(a, b, tolerance=TOLERANCE):
@@ -102,7 +103,7 @@ def test_bundled_settling_times_equal_in_steps(bundled):
 
 @needs_numba
 def test_published_settling_times(paper, references):
-    outcome = engine.run(paper.model, paper.candidate_params(references), engine="fast")
+    outcome = CompiledBackend().run(paper.model, paper.candidate_params(references))
     assert [round(float(t) / paper.model.dt) for t in outcome.metrics["settling_time"]] == \
         [1419, 340, 347]
     assert outcome.failure == [None, None, None] and outcome.settled.all()
@@ -240,7 +241,7 @@ def test_non_builtin_component_falls_back_to_numpy(paper, references, monkeypatc
         raise AssertionError("the fast path was used for an unsupported model")
 
     monkeypatch.setattr(fast, "run", no_fast)
-    outcome = engine.run(model, scenario.candidate_params(references))      # engine="auto"
+    outcome = choose(model).run(model, scenario.candidate_params(references))   # auto: numpy
     assert outcome.failure == [None, None, None]
 
 
@@ -250,18 +251,17 @@ def test_subclassed_check_has_no_kernel(paper):
     assert "checks[0]" in fast.unsupported(model)[0]
 
 
-def test_engine_fast_with_unsupported_component_raises(paper, references):
+def test_compiled_backend_with_unsupported_component_raises(paper, references):
     model = with_custom_term(paper)
     with pytest.raises(ValueError, match="terms.leader_velocity.*CustomMatch"):
-        engine.run(model, paper.candidate_params(references), engine="fast")
+        CompiledBackend().run(model, paper.candidate_params(references))
+    with pytest.raises(ValueError, match="terms.leader_velocity.*CustomMatch"):
+        choose(model, "compiled")
 
 
-def test_engine_keyword_is_checked(paper, references):
-    params = paper.candidate_params(references)
-    with pytest.raises(ValueError, match="engine must be one of"):
-        engine.run(paper.model, params, engine="cuda")
-    with pytest.raises(ValueError, match="record"):
-        engine.run(paper.model, params, record=True, engine="fast")
+def test_backend_name_is_checked(paper):
+    with pytest.raises(ValueError, match="expected one of auto, numpy, compiled"):
+        choose(paper.model, "cuda")
 
 
 @needs_numba
@@ -277,14 +277,15 @@ def test_auto_uses_fast_path_unless_told_otherwise(paper, references, monkeypatc
 
     monkeypatch.setattr(fast, "run", spy)
     monkeypatch.delenv("FORMATION_ENGINE", raising=False)
-    engine.run(scenario.model, params)
+    formation.simulate(scenario, references)
     assert calls == [1]
-    engine.run(scenario.model, params, record=True)            # recording: numpy
-    engine.run(scenario.model, params, engine="numpy")
+    formation.simulate(scenario, references, record=True)       # recording: numpy
+    formation.simulate(scenario, references, backend="numpy")
+    engine.run(scenario.model, params)                          # the engine itself is numpy
     monkeypatch.setenv("FORMATION_ENGINE", "numpy")
-    engine.run(scenario.model, params)
+    formation.simulate(scenario, references)
     assert calls == [1]
-    engine.run(scenario.model, params, engine="fast")           # explicit beats the variable
+    formation.simulate(scenario, references, backend="compiled")  # explicit beats the variable
     assert calls == [1, 1]
 
 
@@ -293,7 +294,7 @@ def test_outcome_fields_match_numpy_semantics(paper):
     designs = np.array([[24.0777, 0.0021, 66.2946, 16.8299, 0.0, 50.8013],     # hits the obstacle
                         [0.0, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013],     # agents collide
                         [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]])
-    outcome = engine.run(paper.model, paper.candidate_params(designs), engine="fast")
+    outcome = CompiledBackend().run(paper.model, paper.candidate_params(designs))
     assert isinstance(outcome, engine.Outcome)
     assert outcome.failure == ["obstacle hit", "agent collision", None]
     assert outcome.settled.dtype == bool and list(outcome.settled) == [False, False, True]

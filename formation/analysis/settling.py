@@ -181,8 +181,7 @@ def predict_settling(scenario, design, equilibrium_of, linearise_fn,
     stopped_settled = bool(quick.settled[0])
     steps = min(model.steps, stop_step + int(np.ceil(max(extra, 0.25 * stop_step * model.dt)
                                                       / model.dt)))
-    outcome = run(_continued_model(model, steps), scenario.candidate_params(x), record=True,
-                  engine="numpy")
+    outcome = run(_continued_model(model, steps), scenario.candidate_params(x), record=True)
     trace = outcome.traces[0]
     dt = model.dt
 

@@ -1,10 +1,10 @@
 """Compiled fast path of the engine: one numba loop per candidate.
 
-:func:`formation.engine.run` dispatches here on its own when nothing is
-recorded and :func:`supports` says every component of the model has a
-kernel; ``run(..., engine="numpy")`` or the environment variable
-``FORMATION_ENGINE=numpy`` keeps the numpy path. Results are the numpy
-path's, bit for bit (see *Arithmetic*).
+:class:`formation.backends.CompiledBackend` runs here;
+:func:`formation.backends.choose` picks it when :func:`supports` says every
+component of the model has a kernel, unless asked for ``numpy`` (or the
+environment variable ``FORMATION_ENGINE=numpy`` says so). Results are the
+numpy path's, bit for bit (see *Arithmetic*).
 
 Layout
 ------
