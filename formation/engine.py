@@ -30,7 +30,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import FormationError, PluginFailure
+from .errors import FormationError, PluginFailure, ScenarioError
 from .interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, Leader, Limits,
                          Metric, Obstacle, SettlingMetric, StepContext)
 
@@ -347,10 +347,30 @@ def run(model: Model, params: CandidateParams, record: bool = False) -> Outcome:
         raise failure from exc
 
 
+MAX_TRACE_BYTES = 2**30
+"""Largest recorded trace of one run of the engine (steps x agents x batch), 1 GiB."""
+
+
+def check_trace_size(model, batch: int) -> None:
+    """Refuse a recorded run whose traces would exceed :data:`MAX_TRACE_BYTES`.
+
+    Raises
+    ------
+    ScenarioError
+        With the estimate and the limit.
+    """
+    agents, dim = model.initial_positions.shape[-2:]
+    per_step = agents * dim * 3 + 2 * dim + 2  # positions, velocities, command; leader; time, mode
+    size = 8 * per_step * (model.steps + 1) * batch
+    if size > MAX_TRACE_BYTES:
+        raise ScenarioError(f"recording {batch} run(s) of {model.steps:,} steps x {agents} agents needs "
+                            f"about {size / 2**30:.3g} GiB, above the limit of "
+                            f"{MAX_TRACE_BYTES / 2**30:g} GiB; shorten time.horizon, raise time.dt or "
+                            f"record fewer designs", path="time.horizon")
+
+
 def _run_numpy(model: Model, params: CandidateParams, record: bool, blame: "_Blame") -> Outcome:
     if record:
-        from .scenario import check_trace_size
-
         check_trace_size(model, params.batch)
     state = _Run(model, params, record, blame)
     step_fn = _paper_step if model.order == "paper" else _standard_step

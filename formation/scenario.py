@@ -46,8 +46,6 @@ TIME = (
 )
 MAX_AGENTS = 1000
 """Most agents: pairwise arrays grow with agents squared (1000 agents: 16 MB per candidate)."""
-MAX_TRACE_BYTES = 2**30
-"""Largest recorded trace of one run of the engine (steps x agents x batch), 1 GiB."""
 AGENTS = (
     Param("count", "-", "number of agents", REQUIRED, kind="int", lower=1, upper=MAX_AGENTS),
     Param("dim", "-", "spatial dimension", 2, kind="int", lower=2, upper=3),
@@ -329,24 +327,6 @@ def build(tree: LocatedDict, source: str) -> Scenario:
                       "an uncertainty section (which fields vary, and how)")
     return Scenario(name, source, tree, model, schedule.modes, gains, design, objective,
                     references, uncertainty)
-
-
-def check_trace_size(model, batch: int) -> None:
-    """Refuse a recorded run whose traces would exceed :data:`MAX_TRACE_BYTES`.
-
-    Raises
-    ------
-    ScenarioError
-        With the estimate and the limit.
-    """
-    agents, dim = model.initial_positions.shape[-2:]
-    per_step = agents * dim * 3 + 2 * dim + 2  # positions, velocities, command; leader; time, mode
-    size = 8 * per_step * (model.steps + 1) * batch
-    if size > MAX_TRACE_BYTES:
-        raise ScenarioError(f"recording {batch} run(s) of {model.steps:,} steps x {agents} agents needs "
-                            f"about {size / 2**30:.3g} GiB, above the limit of "
-                            f"{MAX_TRACE_BYTES / 2**30:g} GiB; shorten time.horizon, raise time.dt or "
-                            f"record fewer designs", path="time.horizon")
 
 
 def _check_dim(w: Where, node, path, component, dim) -> None:
