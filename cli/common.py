@@ -118,13 +118,6 @@ def executor_options(command):
                              "all cores).")(command)
 
 
-def objective_spec(scenario, robust, draws, draw_seed, max_failure_rate):
-    """The scenario's objective with the robust options applied (:func:`formation.studies.robust_objective`)."""
-    from formation.studies import robust_objective
-
-    return robust_objective(scenario, robust, draws, draw_seed, max_failure_rate)
-
-
 def open_executor(workers, scheduler):
     """The executor of ``--workers`` / ``--scheduler`` (close it when done)."""
     from formation.executors import make_executor

@@ -84,7 +84,7 @@ def evaluate(scenario, designs, draws, draw_seed, metric, cvar_level, workers, s
                for label, result in zip(labels, results)]
     document = reports[0] if len(reports) == 1 else {"scenario": loaded.name, "designs": reports}
     if out is not None:
-        write_evaluation(out, loaded, reports, results, metric)
+        write_evaluation(out, document, reports, results, metric, loaded.name)
     if as_json:
         echo_json(document)
     else:
@@ -136,18 +136,18 @@ def print_summary(scenario, reports: list[dict], out) -> None:
         click.echo(f"written: {out}: {', '.join(FILES)}")
 
 
-def write_evaluation(out: Path, scenario, reports: list[dict], results, metric: str) -> None:
+def write_evaluation(out: Path, document: dict, reports: list[dict], results, metric: str,
+                     scenario_name: str) -> None:
     """summary.json, draws.csv (one row per design and draw) and histogram.png."""
     from formation import output
 
     out.mkdir(parents=True, exist_ok=True)
-    document = reports[0] if len(reports) == 1 else {"scenario": scenario.name, "designs": reports}
     output.write_json(out / "summary.json", document)
     output.write_text(out / "draws.csv", draws_csv(reports))
     from formation.plot_robust import plot_draw_histogram
 
     output.save_figure(plot_draw_histogram(results, [d["label"] for d in reports], metric,
-                                           scenario.name), out / "histogram.png")
+                                           scenario_name), out / "histogram.png")
 
 
 def draws_csv(reports: list[dict]) -> str:

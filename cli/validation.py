@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import click
 
+from formation.pareto_study import PYMOO_SEED_MAX
+
 SEED_LIMIT = 2**64
 """Seeds are non-negative and below 2^64 (what numpy's generators take)."""
 
@@ -48,5 +50,5 @@ def declared(optimiser: str, name: str):
 
     return check
 
-PYMOO_SEED = click.IntRange(min=0, max=2**32 - 1)
+PYMOO_SEED = click.IntRange(min=0, max=PYMOO_SEED_MAX)
 """``formation pareto`` hands its seed to pymoo, which seeds numpy's legacy generator: below 2^32."""

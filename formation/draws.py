@@ -77,7 +77,7 @@ class DrawSet:
         self.values = [dict(d) for d in draws]
         self.cap = scenario.model.settling_cap
         self.families: list[_Family] = []
-        by_key: dict[str, _Family] = {}
+        by_key: dict[str, int] = {}       # structural values -> family index
         self.family_of = np.zeros(len(draws), dtype=np.int64)
         positions, velocities = [], []
         for k, draw in enumerate(self.values):
@@ -89,10 +89,10 @@ class DrawSet:
             structural = {p: v for p, v in draw.items() if not p.startswith(INITIAL_STATE)}
             key = json.dumps(structural, sort_keys=True)
             if key not in by_key:  # its rows bring their own initial states
-                by_key[key] = _Family(built, apply_draw(scenario.tree, structural))
-                self.families.append(by_key[key])
-            by_key[key].draws.append(k)
-            self.family_of[k] = self.families.index(by_key[key])
+                by_key[key] = len(self.families)
+                self.families.append(_Family(built, apply_draw(scenario.tree, structural)))
+            self.families[by_key[key]].draws.append(k)
+            self.family_of[k] = by_key[key]
             positions.append(built.model.initial_positions)
             velocities.append(built.model.initial_velocities)
         self.positions = positions

@@ -258,8 +258,7 @@ def evaluate(scenario, design=None, draws: int | None = None, seed: int | None =
     outcome = draw_set.run(batch, executor=executor)
     failures = draw_failures(outcome, draw_set.cap)
     model = scenario.model
-    used_seed = None if scenario.uncertainty.samples else (
-        scenario.uncertainty.seed if seed is None else int(seed))
+    used_seed = scenario.uncertainty.seed_of(seed)
     results = []
     for c in range(len(batch)):
         failure = failures[c]

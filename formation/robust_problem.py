@@ -53,8 +53,7 @@ class RobustEvaluator:
         self.executor = executor
         uncertainty = scenario.uncertainty
         self.draw_values = uncertainty.sample(self.robust.draws, self.robust.seed)
-        self.seed = None if uncertainty.samples else (
-            uncertainty.seed if self.robust.seed is None else self.robust.seed)
+        self.seed = uncertainty.seed_of(self.robust.seed)
         self.draws = DrawSet(scenario, self.draw_values)
         self.count = len(self.draws)
         self.allowed = int(math.floor(self.robust.max_failure_rate * self.count + 1e-9))
@@ -94,7 +93,6 @@ class RobustEvaluator:
         shape = (candidates, self.count)
         metrics = {n: np.full(shape, np.nan) for n in self.base_names}
         failure = np.full(shape, None, dtype=object)
-        settled = np.zeros(shape, dtype=bool)
         partial = np.full(shape, np.nan)
         done = np.zeros(shape, dtype=bool)
         active = np.ones(candidates, dtype=bool)
@@ -108,7 +106,6 @@ class RobustEvaluator:
             for name in self.base_names:
                 metrics[name][block] = outcome.metrics[name]
             failure[block] = draw_failures(outcome, tighter_cap(self.draws.cap, cap))
-            settled[block] = outcome.settled
             partial[block] = outcome.partial
             done[block] = True
             self.simulated += len(rows) * len(columns)
@@ -116,7 +113,7 @@ class RobustEvaluator:
             if self.racing:
                 active &= ~self._hopeless(metrics, failure, partial, done, incumbent)
         self.skipped += int(np.sum(~done))
-        return self._evaluation(design, metrics, failure, settled, partial, done,
+        return self._evaluation(design, metrics, failure, partial, done,
                                 time.perf_counter() - start)
 
     def _stages(self):
@@ -158,7 +155,7 @@ class RobustEvaluator:
             values = np.where(np.isnan(values), partial, values)
         return np.where(excluded, np.nan, values)
 
-    def _evaluation(self, design, metrics, failure, settled, partial, done, elapsed) -> Evaluation:
+    def _evaluation(self, design, metrics, failure, partial, done, elapsed) -> Evaluation:
         spec, robust = self.spec, self.robust
         failed = self._failed(metrics, failure) & done
         simulated = np.sum(done, axis=1)

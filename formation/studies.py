@@ -128,7 +128,6 @@ def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: 
     -------
     StudyReport
     """
-    from .api import simulate
     from .study import run_study
 
     spec = robust_objective(scenario, robust, draws, draw_seed, max_failure_rate)
@@ -136,15 +135,11 @@ def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: 
     result, problem = run_study(scenario, method, dict(options or {}), budget, seed, out,
                                 listeners=list(listeners), prefilter=prefilter, spec=spec,
                                 executor=executor)
-    summary = summarise(scenario, method, seed, result, simulate(scenario, None).row(0))
+    robust = robust_summary(problem)   # before the initial point adds its simulations
+    summary = summarise(scenario, method, seed, result, *initial_objective(scenario, problem))
     summary["prefilter"] = {"name": prefilter, "rejected": problem.rejected,
                             "simulated": problem.evaluations - problem.rejected}
-    summary["robust"] = robust_summary(problem)
-    if problem.robust is not None:  # the initial point judged like every candidate: over the draws
-        initial = problem.robust.evaluate(scenario.design.initial[None])
-        value = initial.metrics[spec.metric][0]
-        summary["initial_objective"] = None if np.isnan(value) else float(value)
-        summary["initial_failure"] = initial.failure[0]
+    summary["robust"] = robust
     if out is not None:
         from .figures.run_figures import write_optimize_figures
         from .output import write_json
@@ -165,7 +160,22 @@ def robust_summary(problem) -> dict | None:
             "skipped_share": evaluator.skipped / total if total else 0.0}
 
 
-def summarise(scenario, method: str, seed: int, result, before: dict) -> dict:
+def initial_objective(scenario, problem) -> tuple[float | None, str | None]:
+    """The scenario's initial point judged like every candidate: its objective metric
+    (``None`` for no value) and its failure (``None`` when it has none)."""
+    metric = problem.spec.metric
+    if problem.robust is not None:  # over the draws
+        initial = problem.robust.evaluate(scenario.design.initial[None])
+        value = float(initial.metrics[metric][0])
+        return (None if np.isnan(value) else value), initial.failure[0]
+    from .api import simulate
+
+    row = simulate(scenario, None).row(0)
+    return row[metric], None if row["feasible"] else row["failure"]
+
+
+def summarise(scenario, method: str, seed: int, result, initial: float | None,
+              initial_failure: str | None) -> dict:
     """A run's summary as plain data (what ``--json`` prints and result.json holds)."""
     design = scenario.design
     best = result.best_design
@@ -175,8 +185,7 @@ def summarise(scenario, method: str, seed: int, result, before: dict) -> dict:
         "feasible": bool(result.feasible), "evaluations": int(result.evaluations),
         "wall_time": result.wall_time, "objective": scenario.objective.metric,
         "initial_design": design.initial.tolist(),
-        "initial_objective": before[scenario.objective.metric],
-        "initial_failure": None if before["feasible"] else before["failure"],
+        "initial_objective": initial, "initial_failure": initial_failure,
         "returned": [None if r is None else [float(x) for x in r] for r in result.returned],
         "variables": [{"name": v.name, "sets": v.sets, "scale": v.scale, "unit": v.unit,
                        "initial": v.initial, "optimised": float(x),

@@ -104,6 +104,12 @@ class Uncertainty:
             return [v.path for v in self.variations]
         return list(dict.fromkeys(p for s in self.samples for p in s))
 
+    def seed_of(self, seed: int | None = None) -> int | None:
+        """The seed ``sample(seed=seed)`` draws with; ``None`` for explicit samples."""
+        if self.samples:
+            return None
+        return self.seed if seed is None else int(seed)
+
     def sample(self, count: int | None = None, seed: int | None = None) -> list[dict[str, Any]]:
         """``count`` draws (default :attr:`draws`), each ``{path: value}`` in declaration order.
 
@@ -119,7 +125,7 @@ class Uncertainty:
                                     f"samples given), got {count}", path="uncertainty.samples",
                                     source="--draws")
             return [dict(s) for s in self.samples[:count]]
-        seed = self.seed if seed is None else int(seed)
+        seed = self.seed_of(seed)
         draws = []
         for k in range(count):
             rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,)))
@@ -290,7 +296,9 @@ def _numbers(value):
         return number(value)
     if all(not isinstance(item, list) for item in value):
         return [number(item) for item in value]
-    rows = [[number(x) for x in row] if isinstance(row, list) else number([row]) for row in value]
+    if not all(isinstance(row, list) for row in value):  # numbers and lists mixed
+        raise ValueError(value)
+    rows = [[number(x) for x in row] for row in value]
     if len({len(row) for row in rows}) != 1:
         raise ValueError(value)
     return rows
