@@ -1,5 +1,8 @@
 """The paper's closed loop written three ways outside the toolkit, for benchmarks/performance.py.
 
+* :func:`tight_one` / :func:`tight_batch`: the tightest straight compiled loop
+  of the model (settling time and the checks only, sums in scalars): the
+  floor a compiled simulator of this model can reach.
 * :func:`reference_one` / :func:`reference_batch`: a plain compiled scalar
   loop (numba ``@njit``, one candidate at a time, the model hard-coded), the
   reference the fast path is measured against. It computes what the fast
@@ -131,6 +134,80 @@ def reference_one(x, r0, v0, steps, metrics):
         r[:], v[:], u[:] = rn, vn, un
         sat = sat_next
     return np.nan, steps, False
+
+
+@njit(cache=True)
+def tight_one(x, r0, v0, steps):
+    """The tightest straight loop of the paper's model: settling time and closest pair only.
+
+    No metric beyond what the paper reports (settling time, the closest pair
+    for the collision check) and the obstacle check; per-agent sums kept in
+    scalars, the leader's position in closed form. Returns (settling time or
+    nan, observed steps).
+    """
+    n = r0.shape[0]
+    g0, g1, g2, g3, g4 = x[0], x[1] / 10.0, x[2] / 100.0, x[3] / 10.0, x[4]
+    r, v, u = r0.copy(), v0.copy(), np.zeros((n, 2))
+    rn, vn, un = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
+    avoiding, settling = False, 0.0
+    for k in range(steps):
+        for i in range(n):
+            rn[i, 0] = r[i, 0] + v[i, 0] * DT + u[i, 0] * (DT * DT / 2.0)
+            rn[i, 1] = r[i, 1] + v[i, 1] * DT + u[i, 1] * (DT * DT / 2.0)
+            vn[i, 0] = v[i, 0] + u[i, 0] * DT
+            vn[i, 1] = v[i, 1] + u[i, 1] * DT
+        lead = -50.0 + 5.0 * ((k + 1) * DT)
+        avoiding = avoiding or math.sqrt(2.0) * abs(lead) < x[5]
+        if avoiding:
+            a0, a1, a2, a3, a4 = g0, g1, g2, g3, g4
+        else:
+            a0, a1, a2, a3, a4 = 0.5, 0.25, 0.5, 0.25, 0.0
+        for i in range(n):
+            px = py = cx = cy = 0.0
+            for j in range(n):
+                if j != i:
+                    dx, dy = rn[i, 0] - rn[j, 0], rn[i, 1] - rn[j, 1]
+                    d2 = dx * dx + dy * dy
+                    px += dx / d2
+                    py += dy / d2
+                cx += vn[i, 0] - vn[j, 0]
+                cy += vn[i, 1] - vn[j, 1]
+            ox, oy = rn[i, 0] - lead, rn[i, 1] - lead
+            dist = math.sqrt(ox * ox + oy * oy)
+            stretch = (dist - RING) / dist
+            cd = math.sqrt(rn[i, 0] ** 2 + rn[i, 1] ** 2)
+            w = (REACH / cd) ** 4 / cd
+            ax = a0 * px - a1 * cx - a2 * ox * stretch - a3 * (vn[i, 0] - 5.0) + a4 * rn[i, 0] * w
+            ay = a0 * py - a1 * cy - a2 * oy * stretch - a3 * (vn[i, 1] - 5.0) + a4 * rn[i, 1] * w
+            norm = math.sqrt(ax * ax + ay * ay)
+            if norm > MAX_ACC:
+                ax, ay = ax / norm * MAX_ACC, ay / norm * MAX_ACC
+            un[i, 0], un[i, 1] = ax, ay
+        closest, clearance, spread, lag = np.inf, np.inf, 0.0, 0.0
+        for i in range(n):
+            clearance = min(clearance, math.sqrt(r[i, 0] ** 2 + r[i, 1] ** 2) - RADIUS)
+            lag += (v[i, 0] - 5.0) ** 2 + (v[i, 1] - 5.0) ** 2
+            for j in range(i + 1, n):
+                closest = min(closest, (r[i, 0] - r[j, 0]) ** 2 + (r[i, 1] - r[j, 1]) ** 2)
+                spread += (v[i, 0] - v[j, 0]) ** 2 + (v[i, 1] - v[j, 1]) ** 2
+        if closest < MIN_SEPARATION * MIN_SEPARATION or clearance < MIN_CLEARANCE:
+            return np.nan, k + 1
+        settled = math.sqrt(spread) + math.sqrt(lag) < TOLERANCE
+        if -50.0 + 5.0 * (k * DT) > 0.0 and settled:
+            return settling, k + 1
+        if avoiding and not settled:
+            settling += DT
+        for i in range(n):
+            for d in range(2):
+                r[i, d], v[i, d], u[i, d] = rn[i, d], vn[i, d], un[i, d]
+    return np.nan, steps
+
+
+@njit(cache=True)
+def tight_batch(X, r0, v0, steps, settling, observed):
+    """:func:`tight_one` for every design of ``X`` (B, 6)."""
+    for b in range(X.shape[0]):
+        settling[b], observed[b] = tight_one(X[b], r0, v0, steps)
 
 
 @njit(cache=True)

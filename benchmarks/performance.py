@@ -62,7 +62,7 @@ from formation import engine, fast
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paper_loops  # noqa: E402  (beside this file)
 
-TARGETS = {"fast_vs_reference": 3.0, "vs_python": 50.0, "interior_point": 2.0, "ga": 10.0,
+TARGETS = {"fast_vs_tight": 1.5, "fast_vs_reference": 3.0, "vs_python": 50.0, "interior_point": 2.0, "ga": 10.0,
            "help": 0.3}
 
 
@@ -130,6 +130,16 @@ def reference(scenario, designs):
     return settling, steps, metrics
 
 
+def tight(scenario, designs):
+    """The tight loop over ``designs``: (settling (B,), steps (B,))."""
+    r0, v0 = initial_state(scenario)
+    n = len(designs)
+    settling, steps = np.empty(n), np.zeros(n, dtype=np.int64)
+    paper_loops.tight_batch(np.ascontiguousarray(designs), r0, v0, scenario.model.steps,
+                            settling, steps)
+    return settling, steps
+
+
 def check_reference(scenario) -> None:
     """The reference loop reproduces the published settling times and closest pairs."""
     designs = np.array([ref["design"] for ref in scenario.references], dtype=float)
@@ -145,6 +155,7 @@ def cost_row(scenario, designs, batch: int, repeat: int, with_numpy: bool) -> di
     n = len(designs)
     threads = fast.max_threads()
     t_ref, (settling, ref_steps, _) = best_of(repeat, lambda: reference(scenario, designs))
+    t_tight, (_, tight_steps) = best_of(repeat, lambda: tight(scenario, designs))
     t_one, steps = best_of(repeat, lambda: fast_batches(scenario, designs, batch, 1))
     t_all = None
     if batch > 1 and threads > 1:
@@ -156,26 +167,28 @@ def cost_row(scenario, designs, batch: int, repeat: int, with_numpy: bool) -> di
     per = 1e6 / n
     return {"batch": batch, "designs": n, "steps": float(steps.mean()),
             "same_steps": float(np.mean(ref_steps == steps)), "numpy_same": numpy_same,
-            "reference": t_ref * per, "fast_1": t_one * per,
+            "reference": t_ref * per, "fast_1": t_one * per, "tight": t_tight * per,
+            "same_tight": float(np.mean(tight_steps == steps)),
             "fast_all": None if t_all is None else t_all * per,
             "numpy": None if t_numpy is None else t_numpy * per, "threads": threads}
 
 
 def cost_table(rows: list[dict]) -> str:
     threads = rows[0]["threads"]
-    header = ["batch", "designs", "steps/sim", "reference", "fast 1T", f"fast {threads}T",
-              "numpy", "fast 1T/ref", f"fast {threads}T/ref", "numpy/fast 1T", "same steps: ref",
-              "numpy"]
+    header = ["batch", "designs", "steps/sim", "tight", "reference", "fast 1T", f"fast {threads}T",
+              "numpy", "fast 1T/tight", "fast 1T/ref", f"fast {threads}T/ref", "numpy/fast 1T",
+              "same steps: tight", "ref", "numpy"]
     body = []
     for r in rows:
         fast_all = r["fast_all"]                 # batch 1: one thread whatever is asked
         body.append([str(r["batch"]), str(r["designs"]), f"{r['steps']:.0f}",
-                     cell(r["reference"]), cell(r["fast_1"]), cell(fast_all),
+                     cell(r["tight"]), cell(r["reference"]), cell(r["fast_1"]), cell(fast_all),
                      cell(r["numpy"], "{:.0f}"),
+                     f"{r['fast_1'] / r['tight']:.2f}x",
                      f"{r['fast_1'] / r['reference']:.2f}x",
                      cell(None if fast_all is None else fast_all / r["reference"], "{:.2f}x"),
                      cell(None if r["numpy"] is None else r["numpy"] / r["fast_1"], "{:.0f}x"),
-                     f"{100 * r['same_steps']:.1f}%",
+                     f"{100 * r['same_tight']:.1f}%", f"{100 * r['same_steps']:.1f}%",
                      cell(None if r["numpy_same"] is None else 100 * r["numpy_same"], "{:.1f}%")])
     return table(header, body)
 
@@ -264,7 +277,8 @@ def cold_start(seed: int) -> list[dict]:
     """Two fresh processes on one new numba cache: compiling into it, then loading from it."""
     runs = []
     with tempfile.TemporaryDirectory() as cache:
-        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        env = dict(os.environ, NUMBA_CACHE_DIR=os.path.join(cache, "numba"),
+                   FORMATION_CACHE_DIR=os.path.join(cache, "formation"))
         for label in ("empty cache (compiles)", "cache filled (loads)"):
             start = time.perf_counter()
             done = subprocess.run([sys.executable, "-c", COLD_CHILD, str(seed)], env=env,
@@ -346,6 +360,8 @@ def verdicts(cost: list[dict], python_rows: list[dict], warm: dict, help_s: floa
     big = next(r for r in cost if r["batch"] == 1024)
     total = {k: sum(r[k] for r in python_rows) for k in ("fast", "python-control", "solve_ivp")}
     checks = [
+        ("fast path <= 1.5x the tight compiled loop per simulation, batch 1 024, one thread",
+         big["fast_1"] / big["tight"], "x", lambda v: v <= TARGETS["fast_vs_tight"]),
         ("fast path <= 3x the compiled reference per simulation, batch 1 024, one thread",
          big["fast_1"] / big["reference"], "x", lambda v: v <= TARGETS["fast_vs_reference"]),
         ("fast path >= 50x faster than python-control (per simulation)",

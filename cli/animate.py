@@ -36,7 +36,7 @@ def animate(scenario, designs, overrides, out, fps, frames, trail, as_json):
     """
     from formation.api import simulate
     from formation.cli.progress import Progress, stage
-    from formation.cli.simulate_many import design_labels
+    from formation.cli.common import design_labels
     from formation.errors import DesignError
     from formation.figures.animation import animate as write_animation
     from formation.figures.animation import check_output

@@ -123,3 +123,49 @@ def open_executor(workers, scheduler):
     from formation.executors import make_executor
 
     return make_executor(workers, scheduler)
+
+
+# -- what the optimising commands share (optimize, compare, pareto, reproduce) ---------------
+
+DEFAULT_SCENARIO = "paper"
+"""The scenario of ``optimize``, ``compare`` and ``pareto`` when none is given."""
+
+method_option = click.option("--method", default="interior-point", show_default=True,
+                             help="Optimiser plug-in (see 'formation plugins').")
+budget_option = click.option("--budget", type=click.IntRange(min=1), default=300, show_default=True,
+                             help="Largest number of evaluations (simulations).")
+prefilter_option = click.option("--prefilter", type=click.Choice(["none", "stability"]), default="none",
+                                show_default=True,
+                                help="stability: reject designs whose linearisation is unstable "
+                                     "before simulating them.")
+option_option = click.option("--option", "options", multiple=True, metavar="KEY=VALUE",
+                             help="Optimiser option, value parsed as YAML "
+                                  "(e.g. --option pop_size=50). Repeatable.")
+
+
+def parse_options(items) -> dict:
+    """``KEY=VALUE`` strings to the optimiser's keyword arguments (values as YAML)."""
+    from formation.errors import PluginError
+    from formation.yamlio import load_value
+
+    options = {}
+    for item in items:
+        key, eq, value = item.partition("=")
+        if not eq or not key.strip():
+            raise PluginError(f"--option: expected KEY=VALUE, got {item!r}")
+        options[key.strip()] = load_value(value, f"--option {key.strip()}")
+    return options
+
+
+# -- what the commands that simulate several designs share (simulate, animate) ---------------
+
+def design_labels(scenario, designs: list[list[float]]) -> list[str]:
+    """The reference label of each design that equals one, else ``design K`` (1-based)."""
+    labels = []
+    for k, design in enumerate(designs, start=1):
+        match = next((ref["label"] for ref in scenario.references
+                      if len(ref["design"]) == len(design)
+                      and all(abs(a - b) <= 1e-12 * max(1.0, abs(b)) for a, b in zip(design, ref["design"]))),
+                     None)
+        labels.append(match or f"design {k}")
+    return labels

@@ -6,9 +6,8 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import (echo_json, executor_options, load, open_executor,
-                                  robust_options, set_option)
-from formation.cli.optimize import DEFAULT_SCENARIO, budget_option, prefilter_option
+from formation.cli.common import (DEFAULT_SCENARIO, budget_option, echo_json, executor_options, load,
+                                  open_executor, prefilter_option, robust_options, set_option)
 from formation.cli.progress import Progress
 from formation.cli.validation import name_list
 
@@ -63,7 +62,7 @@ def compare(scenario, methods, budget, seeds, options, prefilter, robust, draws,
 
 def parse_method_options(items, methods: list[str]) -> dict:
     """``METHOD.KEY=VALUE`` strings to ``{method: {key: value}}`` (values as YAML)."""
-    from formation.cli.optimize import parse_options
+    from formation.cli.common import parse_options
     from formation.errors import PluginError
     from formation.registry import suggest
 

@@ -6,38 +6,11 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import (echo_json, executor_options, load, open_executor,
-                                  robust_options, set_option)
+from formation.cli.common import (DEFAULT_SCENARIO, budget_option, echo_json, executor_options,
+                                  load, method_option, open_executor, option_option, parse_options,
+                                  prefilter_option, robust_options, set_option)
 from formation.cli.progress import Progress
 from formation.cli.validation import SEED
-
-DEFAULT_SCENARIO = "paper"
-
-method_option = click.option("--method", default="interior-point", show_default=True,
-                             help="Optimiser plug-in (see 'formation plugins').")
-budget_option = click.option("--budget", type=click.IntRange(min=1), default=300, show_default=True,
-                             help="Largest number of evaluations (simulations).")
-prefilter_option = click.option("--prefilter", type=click.Choice(["none", "stability"]), default="none",
-                                show_default=True,
-                                help="stability: reject designs whose linearisation is unstable "
-                                     "before simulating them.")
-option_option = click.option("--option", "options", multiple=True, metavar="KEY=VALUE",
-                             help="Optimiser option, value parsed as YAML "
-                                  "(e.g. --option pop_size=50). Repeatable.")
-
-
-def parse_options(items) -> dict:
-    """``KEY=VALUE`` strings to the optimiser's keyword arguments (values as YAML)."""
-    from formation.errors import PluginError
-    from formation.yamlio import load_value
-
-    options = {}
-    for item in items:
-        key, eq, value = item.partition("=")
-        if not eq or not key.strip():
-            raise PluginError(f"--option: expected KEY=VALUE, got {item!r}")
-        options[key.strip()] = load_value(value, f"--option {key.strip()}")
-    return options
 
 
 @click.command()
@@ -48,13 +21,25 @@ def parse_options(items) -> dict:
 @option_option
 @prefilter_option
 @robust_options
+@click.option("--validate", "validate", type=click.IntRange(min=1, max=1_000_000), default=None,
+              metavar="N",
+              help="Robust only: check each round's best design on N validation draws (a "
+                   "stream of their own), add the draws it fails to the training draws, "
+                   "optimise again from it; return the best round with no failed validation "
+                   "draw (see docs/robust.md).")
+@click.option("--validate-rounds", type=click.IntRange(min=1, max=1000), default=None, metavar="R",
+              help="With --validate: largest number of optimiser runs (default 4).")
+@click.option("--validate-add", type=click.IntRange(min=1, max=1_000_000), default=None,
+              metavar="M", help="With --validate: failed validation draws added per round "
+                                "(default 8).")
 @executor_options
 @set_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
               help="Run directory: evaluations.csv, best.yaml, result.json (resumed if present).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
 def optimize(scenario, method, budget, seed, options, prefilter, robust, draws, draw_seed,
-             max_failure_rate, workers, scheduler, overrides, out, as_json):
+             max_failure_rate, validate, validate_rounds, validate_add, workers, scheduler,
+             overrides, out, as_json):
     """Tune the design vector of SCENARIO (default: the bundled paper scenario).
 
     Every optimiser stops at the same evaluation budget; every evaluation is
@@ -73,15 +58,30 @@ def optimize(scenario, method, budget, seed, options, prefilter, robust, draws, 
     """
     from formation.studies import optimize as run_optimize
 
+    validation = validation_option(validate, validate_rounds, validate_add)
     loaded = load(scenario, overrides)
     with open_executor(workers, scheduler) as executor, Progress(budget, method) as progress:
         study = run_optimize(loaded, method, budget, seed, parse_options(options), robust, draws,
                              draw_seed, max_failure_rate, prefilter, executor, out,
-                             listeners=[progress])
+                             listeners=[progress], validate=validation)
     if as_json:
         echo_json(study.summary)
     else:
         print_table(loaded, study.summary)
+
+
+def validation_option(validate, rounds, add):
+    """``--validate N`` with its ``--validate-rounds`` and ``--validate-add`` (or ``None``)."""
+    from formation.robust import RobustError, Validation
+
+    if validate is None:
+        given = [n for n, v in (("--validate-rounds", rounds), ("--validate-add", add)) if v is not None]
+        if given:
+            raise RobustError(f"{given[0]}: only with --validate N")
+        return None
+    defaults = Validation(validate)
+    return Validation(validate, defaults.rounds if rounds is None else rounds,
+                      defaults.add if add is None else add)
 
 
 def print_table(scenario, summary: dict) -> None:
@@ -109,6 +109,19 @@ def print_table(scenario, summary: dict) -> None:
                    f"(seed {robust['seed']}), at most {robust['max_failure_rate']:g} of them "
                    f"failed; {robust['simulations']} simulations, "
                    f"{robust['skipped_by_racing']} skipped by racing")
+    validation = summary.get("validation")
+    if validation:
+        for row in validation["rounds"]:
+            click.echo(f"round {row['round']}: {_fmt(row['best_objective'])} over "
+                       f"{row['training_draws']} training draws"
+                       f"{'' if row['feasible'] else ' (NOT feasible)'}; validation "
+                       f"({validation['draws']} draws): worst {_fmt(row['validation_worst'])}, "
+                       f"{row['validation_failures']} failed"
+                       + (f", {len(row['added_draws'])} added" if row.get("added_draws") else ""))
+        verdict = "passed" if validation["passed"] else "NOT passed (fewest failures)"
+        click.echo(f"validated: round {validation['chosen_round']} chosen, {verdict}; "
+                   f"{summary['evaluations_all_rounds']} evaluations in all rounds, "
+                   f"{summary['wall_time_all_rounds']:.1f} s")
     pre = summary.get("prefilter", {})
     if pre.get("name", "none") != "none":
         click.echo(f"prefilter {pre['name']}: {pre['rejected']} designs rejected without simulating, "

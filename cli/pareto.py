@@ -6,9 +6,9 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import (NumberList, echo_json, executor_options, load, open_executor,
+from formation.cli.common import (DEFAULT_SCENARIO, NumberList, echo_json, executor_options, load,
+                                  open_executor, option_option, parse_options, prefilter_option,
                                   robust_options, set_option)
-from formation.cli.optimize import DEFAULT_SCENARIO, option_option, parse_options, prefilter_option
 from formation.cli.progress import Progress
 from formation.cli.validation import PYMOO_SEED, declared
 

@@ -195,9 +195,11 @@ def yaml_example(group: str, name: str, cls) -> list[str]:
         return lines if tunable else lines[:2]
     place = {"dynamics": "dynamics", "leaders": "leader", "obstacles": "obstacles[i]",
              "limits": "limits", "checks": "checks[i]", "schedules": "controller.schedule",
+             "filters": "controller.filter",
              "metrics": "settling" if getattr(cls, "stops", False) else "metrics[i]"}[group]
     lines = [f"{place}: {{kind: {name}{fields}}}"]
-    prefix = {"schedules": "controller.schedule", "metrics": "settling"}.get(group)
+    prefix = {"schedules": "controller.schedule", "filters": "controller.filter",
+              "metrics": "settling"}.get(group)
     if prefix and (group != "metrics" or getattr(cls, "stops", False)):
         lines += [f"design sets: {prefix}.{p.name}" for p in params if p.role == "tunable"]
     return lines

@@ -6,8 +6,7 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import echo_json, load, set_option
-from formation.cli.optimize import prefilter_option
+from formation.cli.common import echo_json, load, prefilter_option, set_option
 from formation.cli.validation import SEED
 
 PUBLISHED_OPTIMA = {"interior-point": "fmincon (Table 1)", "ga": "ga (Table 2)"}

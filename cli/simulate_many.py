@@ -14,21 +14,9 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import echo_json, format_number
+from formation.cli.common import design_labels, echo_json, format_number
 
 MANY_FILE = "simulate.json"
-
-
-def design_labels(scenario, designs: list[list[float]]) -> list[str]:
-    """The reference label of each design that equals one, else ``design K`` (1-based)."""
-    labels = []
-    for k, design in enumerate(designs, start=1):
-        match = next((ref["label"] for ref in scenario.references
-                      if len(ref["design"]) == len(design)
-                      and all(abs(a - b) <= 1e-12 * max(1.0, abs(b)) for a, b in zip(design, ref["design"]))),
-                     None)
-        labels.append(match or f"design {k}")
-    return labels
 
 
 def simulate_many(scenario, designs: list[list[float]], as_json: bool, out: Path | None) -> None:

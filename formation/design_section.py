@@ -13,7 +13,7 @@ import math
 from .design import DesignMap, DesignVariable, Target
 from .engine import Model
 from .params import REQUIRED, Param
-from .registry import suggest
+from .suggest import suggest
 from .validate import Where
 
 DESIGN = (
@@ -77,10 +77,14 @@ def _target(w: Where, item, path, sets, model: Model, modes) -> Target:
         if parts[2] not in terms:
             raise fail(f"unknown term {parts[2]!r}{suggest(parts[2], terms)}")
         return _tunable_target(fail, terms[parts[2]], f"terms.{parts[2]}", parts[3])
+    if parts[:2] == ["controller", "filter"] and len(parts) == 3:
+        if getattr(model, "filter", None) is None:
+            raise fail("the scenario has no controller.filter")
+        return _tunable_target(fail, model.filter, "filter", parts[2])
     if parts[0] == "settling" and len(parts) == 2:
         return _tunable_target(fail, model.settling, "metrics.settling_time", parts[1])
     raise fail("expected controller.gains.MODE.TERM[.GAIN], controller.schedule.PARAM, "
-               "controller.terms.TERM.PARAM or settling.PARAM")
+               "controller.terms.TERM.PARAM, controller.filter.PARAM or settling.PARAM")
 
 
 def _tunable_target(fail, component, key, name) -> Target:
@@ -132,6 +136,8 @@ def _resolve_tunable(w: Where, tree, model: Model, var: DesignVariable) -> None:
     elif key.startswith("terms."):
         term_id = key[len("terms."):]
         component, node = model.terms[term_id], tree["controller"]["terms"][term_id]
+    elif key == "filter":
+        component, node = model.filter, tree["controller"]["filter"]
     else:
         component, node = model.settling, tree["settling"]
     value = var.scale * var.initial

@@ -32,7 +32,7 @@ import numpy as np
 
 from .errors import FormationError, PluginFailure, ScenarioError
 from .interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, Leader, Limits,
-                         Metric, Obstacle, SettlingMetric, StepContext)
+                         Metric, Obstacle, SafetyFilter, SettlingMetric, StepContext)
 
 ORDERS = ("paper", "standard")
 
@@ -70,6 +70,8 @@ class Model:
     order: str = "standard"
     settling_cap: float | None = None
     """Stop a candidate once its settling metric's partial value reaches this (s)."""
+    filter: SafetyFilter | None = None
+    """Applied to the terms' sum before the limits (``controller.filter``); ``None``: no filter."""
 
     @property
     def all_metrics(self) -> list[Metric]:
@@ -180,6 +182,9 @@ class _Run:
         self.saturated = np.zeros(self.positions.shape[:2], dtype=bool)
         blame("controller.schedule", "schedules", model.schedule)
         self.schedule_state = model.schedule.init_state(batch)
+        if model.filter is not None:
+            blame("controller.filter", "filters", model.filter)
+            self.filter_state = model.filter.init_state(batch)
         self.metric_states = []
         for place, metric in _metric_places(model):
             blame(place, "metrics", metric)
@@ -241,8 +246,28 @@ class _Run:
             total = contribution if total is None else total + contribution
         if total is None:
             total = np.zeros_like(ctx.positions)
+        if model.filter is not None:
+            total = self.safety_filter(ctx, total)
         self.blame("limits", "limits", model.limits)
         ctx.acceleration, ctx.saturated = model.limits.limit(total, ctx.velocities)
+
+    def safety_filter(self, ctx: StepContext, nominal: np.ndarray) -> np.ndarray:
+        """The filtered command; records what the filter did on ``ctx`` (``filter_*``, ``barrier``)."""
+        self.blame("controller.filter", "filters", self.model.filter)
+        filtered, infeasibility, barrier = self.model.filter.filter(
+            ctx, nominal, self.params.for_component("filter"), self.filter_state, self.model.dt)
+        _check_shape(filtered, nominal.shape, "acceleration")
+        ctx.filter_active = np.any(filtered != nominal, axis=-1)
+        change = np.zeros(ctx.filter_active.shape)
+        if ctx.filter_active.any():  # what the agents get, with the filter and without
+            self.blame("limits", "limits", self.model.limits)
+            with_filter, _ = self.model.limits.limit(filtered, ctx.velocities)
+            without, _ = self.model.limits.limit(nominal, ctx.velocities)
+            change = np.sqrt(np.sum((with_filter - without) ** 2, axis=-1))
+        ctx.filter_change = change
+        ctx.filter_infeasibility = np.asarray(infeasibility, dtype=np.float64).reshape(change.shape)
+        ctx.barrier = np.asarray(barrier, dtype=np.float64).reshape(change.shape[:1])
+        return filtered
 
     def propagate(self, positions, velocities, acceleration):
         model = self.model
@@ -312,6 +337,8 @@ class _Run:
         self.params = self.params.subset(keep)
         self.schedule_state = {k: v[keep] for k, v in self.schedule_state.items()}
         self.metric_states = [{k: v[keep] for k, v in s.items()} for s in self.metric_states]
+        if self.model.filter is not None:
+            self.filter_state = {k: v[keep] for k, v in self.filter_state.items()}
 
 
 def run(model: Model, params: CandidateParams, record: bool = False) -> Outcome:
@@ -378,6 +405,11 @@ def _run_numpy(model: Model, params: CandidateParams, record: bool, blame: "_Bla
     if model.order == "paper":
         ctx.acceleration = state.acceleration
         ctx.saturated = state.saturated
+        if model.filter is not None:  # u_0 = 0 is not filtered: nothing done, no barrier computed
+            ctx.filter_active = np.zeros(state.saturated.shape, dtype=bool)
+            ctx.filter_change = np.zeros(state.saturated.shape)
+            ctx.filter_infeasibility = np.zeros(state.saturated.shape)
+            ctx.barrier = np.full(state.saturated.shape[0], np.nan)
     for step in range(model.steps):
         ctx, finished = step_fn(state, ctx, step)
         if finished.any():
@@ -446,7 +478,8 @@ class _Blame:
     Set before every call of a component (an attribute write: cheap on the
     hot path); :meth:`failure` turns an exception raised inside the call
     into a :class:`PluginFailure` naming the YAML place, the plug-in and its
-    distribution.
+    distribution (named by the registry through :func:`formation.errors.name_distribution`:
+    the engine does not import the registry, a higher layer).
     """
 
     def __init__(self):
@@ -460,13 +493,4 @@ class _Blame:
             return None
         name = getattr(self.component, "name", "") or type(self.component).__name__
         what = f"{type(exc).__name__}: {exc}".splitlines()[0]
-        return PluginFailure(self.place, name, _distribution(self.group, name), what)
-
-
-def _distribution(group: str, name: str) -> str:
-    from .registry import registry
-
-    for entry in registry().entries(group):
-        if entry.name == name:
-            return entry.distribution
-    return "an unregistered class"
+        return PluginFailure(self.place, name, None, what, group=self.group)

@@ -62,6 +62,29 @@ class DesignError(FormationError, ValueError):
     """A design vector has the wrong size or lies outside its bounds."""
 
 
+UNREGISTERED = "an unregistered class"
+"""What :class:`PluginFailure` names as the distribution of a class no entry point registered."""
+
+_distribution_namer = None
+
+
+def set_distribution_namer(namer) -> None:
+    """Install ``namer(group, plugin) -> distribution``, used by :class:`PluginFailure`.
+
+    The plug-in registry installs its own when it is imported: the engine,
+    which raises the failure, never imports the registry (a higher layer,
+    docs/architecture.md "Layers"); the registry names the distribution.
+    """
+    global _distribution_namer
+    _distribution_namer = namer
+
+
+def name_distribution(group: str, plugin: str) -> str:
+    """The distribution that registered ``plugin`` in ``group``, or :data:`UNREGISTERED`."""
+    namer = _distribution_namer
+    return UNREGISTERED if namer is None else namer(group, plugin)
+
+
 class PluginFailure(FormationError, RuntimeError):
     """A plug-in raised, or returned an array of the wrong shape, while simulating.
 
@@ -74,14 +97,20 @@ class PluginFailure(FormationError, RuntimeError):
         Where the component sits in the scenario (``controller.terms.swirl``).
     plugin : str
         Its ``kind:``.
-    distribution : str
-        The installed distribution that registered it.
+    distribution : str or None
+        The installed distribution that registered it; ``None``: named by
+        :func:`name_distribution` from ``group`` and ``plugin``.
     what : str
         ``ExceptionType: message`` of what went wrong.
+    group : str
+        The plug-in's registry group (``terms``), when known.
     """
 
-    def __init__(self, place: str, plugin: str, distribution: str, what: str):
+    def __init__(self, place: str, plugin: str, distribution: str | None, what: str, group: str = ""):
+        if distribution is None:
+            distribution = name_distribution(group, plugin)
         self.place, self.plugin, self.distribution, self.what = place, plugin, distribution, what
+        self.group = group
         super().__init__(f"{place} ({plugin} from {distribution}): {what}")
 
 

@@ -19,7 +19,9 @@ Every component class sets
     ``(B,)`` arrays in a ``params`` mapping, because a design vector may set
     them per candidate.
 
-and implements the one batched abstract method of its interface.
+and implements the one batched abstract method of its interface. A class may
+also set ``kernels`` and implement ``kernel_pack``: compiled kernels of the
+same arithmetic, for the compiled backend (:mod:`formation.kernels`).
 """
 
 from __future__ import annotations
@@ -83,6 +85,28 @@ class Component:
         """Per-candidate state arrays, each with leading dimension ``batch``."""
         return {}
 
+    #: the compiled kernels of this class (a ``*Kernels`` description of
+    #: :mod:`formation.kernels`), or ``None``: the model then runs on numpy
+    kernels: ClassVar[Any] = None
+
+    def kernel_pack(self, layout) -> Any:
+        """The static numbers and per-candidate sizes the kernels read.
+
+        Parameters
+        ----------
+        layout : formation.kernels.Layout
+            The model's agents, dimension, obstacles and time step.
+
+        Returns
+        -------
+        formation.kernels.Packed
+            Raise :class:`formation.kernels.NoKernel` for an option the
+            kernels do not cover. The default packs nothing.
+        """
+        from .kernels import Packed
+
+        return Packed()
+
     def __repr__(self) -> str:
         args = ", ".join(f"{k}={v!r}" for k, v in self.get_params().items())
         return f"{type(self).__name__}({args})"
@@ -117,6 +141,21 @@ class StepContext:
         Commanded, limited acceleration held over the step from ``t`` to ``t + dt``.
     saturated : ndarray of bool, shape (B, A)
         Whether the acceleration limit clipped each agent's command.
+    filter_active : ndarray of bool, shape (B, A), or None
+        The safety filter (``controller.filter``) changed the agent's command
+        this step. ``None`` (as the three below) when the scenario has no filter.
+    filter_change : ndarray, shape (B, A), or None
+        How far the filter moved the command the agent gets, m/s^2: the norm
+        of the limited filtered command minus the limited nominal one (the
+        terms' sum); 0 where the filter left it alone.
+    filter_infeasibility : ndarray, shape (B, A), or None
+        How far from feasible the agent's filter problem was, m/s^2: the
+        largest violation of a barrier constraint by the filtered command
+        (0 when every constraint held).
+    barrier : ndarray, shape (B,), or None
+        The lowest barrier value over agents and barriers this step (m for
+        the built-in ``cbf``; below 0: inside a safety margin). ``nan`` on a
+        step whose command the filter did not compute (step 0 of the paper order).
 
     Pairwise quantities are computed on first use and shared by every term
     and check that reads them.
@@ -142,6 +181,10 @@ class StepContext:
         self.mode = None
         self.acceleration = None
         self.saturated = None
+        self.filter_active = None
+        self.filter_change = None
+        self.filter_infeasibility = None
+        self.barrier = None
 
     @property
     def batch(self) -> int:
@@ -473,3 +516,58 @@ class SettlingMetric(Metric, ABC):
     def error(self, positions: np.ndarray, velocities: np.ndarray, leader_position: np.ndarray,
               leader_velocity: np.ndarray) -> np.ndarray:
         """Formation error, shape ``(...,)`` for arrays ``(..., A, D)`` / ``(..., D)``."""
+
+
+class SafetyFilter(Component, ABC):
+    """Changes the controller's summed command as little as needed to keep the agents safe.
+
+    Applied by the engine after the controller terms' sum and before the
+    limits (``controller.filter`` in a scenario; none by default). The engine
+    records on the :class:`StepContext` what it did (``filter_active``,
+    ``filter_change``, ``filter_infeasibility``, ``barrier``), so that
+    ordinary metrics can read it.
+
+    Class attribute ``report_metrics`` names metric plug-ins (``kind:``)
+    that a scenario using the filter measures, added when its ``metrics:``
+    section does not list them.
+    """
+
+    report_metrics: ClassVar[tuple[str, ...]] = ()
+
+    def attach(self, limits: Limits, dynamics: Dynamics, dt: float) -> None:
+        """Read static settings of the components the filter sits between (once, when built).
+
+        Called when the scenario is built, with its limits, dynamics and time
+        step. Raise ``ValueError("param_name: expected ...")`` (naming one of
+        the filter's parameters when one is to blame) if the filter cannot
+        work with them. The default reads nothing.
+        """
+
+    @abstractmethod
+    def filter(self, ctx: StepContext, acceleration: np.ndarray, params: Params,
+               state: dict[str, np.ndarray], dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The filtered command.
+
+        Parameters
+        ----------
+        ctx : StepContext
+            The step (``mode`` set; ``acceleration`` and ``saturated`` not yet).
+        acceleration : ndarray, shape (B, A, D)
+            The nominal command: the terms' sum, m/s^2. Not to be modified.
+        params : mapping of str to ndarray (B,)
+            The filter's tunable parameters.
+        state : dict of str to ndarray
+            The filter's own per-candidate state (:meth:`init_state`), in place.
+        dt : float
+            Step in s: the command is held over it.
+
+        Returns
+        -------
+        acceleration : ndarray, shape (B, A, D)
+            The filtered command, a new array; equal to the nominal one,
+            bit for bit, where no barrier asks for a change.
+        infeasibility : ndarray, shape (B, A)
+            How far from feasible each agent's problem was (0 when feasible).
+        barrier : ndarray, shape (B,)
+            The lowest barrier value this step.
+        """

@@ -68,7 +68,7 @@ def resolve(name: str, known) -> str | None:
 
 def unknown(name: str, known) -> str:
     """``unknown metric 'x' (did you mean 'y'?); this scenario computes: a, b``."""
-    from .registry import suggest
+    from .suggest import suggest
 
     known = list(known)
     aliases = [alias for alias, target in ALIASES.items() if target in known]

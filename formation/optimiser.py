@@ -1,10 +1,17 @@
-"""The optimiser contract and the driver that runs one on a :class:`Problem`.
+"""The optimiser contract and the driver that runs one on a problem.
+
+Algorithms drive, problems answer: an optimiser sees a problem only through
+the :class:`ProblemProtocol` declared here (bounds, initial point, batched
+``evaluate``, ``merit``, the budget left), never the concrete
+:class:`formation.problem.Problem` that simulates a scenario; the driver
+:func:`optimise` depends on the protocol alone, so this module is a contract
+(docs/architecture.md, "Layers") that imports no problem, scenario or engine.
 
 An optimiser plug-in (group ``formation.optimisers``) subclasses
 :class:`Optimiser`, declares its options as ``params`` (stored verbatim,
 settable from the command line) and implements one method, :meth:`search`,
 which calls ``problem.evaluate`` with batches ``(B, n)`` until it converges or
-the problem raises :class:`~formation.problem.BudgetExhausted`. It must draw
+the problem raises :class:`BudgetExhausted`. It must draw
 every random number from the ``rng`` it is given, so the same seed gives the
 same run bit for bit. It never sees scenarios, terms or the engine: only the
 problem's bounds, initial point, evaluations and constraints.
@@ -22,13 +29,103 @@ from __future__ import annotations
 import time
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import ClassVar
+from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
 from .interfaces import Component
 from .params import Param
-from .problem import BudgetExhausted, Problem
+
+
+class BudgetExhausted(Exception):
+    """Raised by a problem's ``evaluate`` once the evaluation budget is spent."""
+
+
+@dataclass
+class Evaluation:
+    """Results of one batch, every array with leading dimension B.
+
+    Attributes
+    ----------
+    design : ndarray, shape (B, n)
+    objective : ndarray, shape (B,)
+        What the optimiser minimises (penalties applied in penalty mode).
+    constraints : ndarray, shape (B, m)
+        ``g <= 0`` when satisfied; ``m = 0`` in penalty mode.
+    feasible : ndarray of bool, shape (B,)
+        No failure and every constraint satisfied.
+    failure : list of (str or None)
+    settled : ndarray of bool
+    metrics : dict of str to ndarray (B,)
+    wall_time : ndarray, shape (B,)
+        Seconds of the batch's simulation, shared equally.
+    """
+
+    design: np.ndarray
+    objective: np.ndarray
+    constraints: np.ndarray
+    feasible: np.ndarray
+    failure: list
+    settled: np.ndarray
+    metrics: dict[str, np.ndarray]
+    wall_time: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.objective)
+
+    def take(self, rows) -> "Evaluation":
+        rows = np.asarray(rows)
+        return Evaluation(self.design[rows], self.objective[rows], self.constraints[rows],
+                          self.feasible[rows], [self.failure[i] for i in rows], self.settled[rows],
+                          {k: v[rows] for k, v in self.metrics.items()}, self.wall_time[rows])
+
+
+@runtime_checkable
+class ProblemProtocol(Protocol):
+    """What an optimiser (and :func:`optimise`) may use of a problem: the problem answers.
+
+    Attributes
+    ----------
+    n_var : int
+    names : list of str
+    lower, upper, x0 : ndarray (n,)
+        Bounds and initial point of the raw design vector.
+    fd_steps : ndarray (n,)
+        Relative forward-difference step per variable, ``nan`` where the
+        design vector gives none.
+    constrained : bool
+        Failures and bounds are constraints (``evaluate`` fills ``constraints``).
+    constraint_names : list of str
+        One per column of ``Evaluation.constraints``.
+    budget : int or None
+    evaluations : int
+    remaining : float
+        Evaluations left (``inf`` without a budget).
+    best
+        The best evaluation so far (``design``, ``objective``, ``feasible``).
+    history : list of float
+        Best objective after each evaluation.
+    """
+
+    n_var: int
+    names: list
+    lower: np.ndarray
+    upper: np.ndarray
+    x0: np.ndarray
+    fd_steps: np.ndarray
+    constrained: bool
+    constraint_names: list
+    budget: int | None
+    evaluations: int
+    remaining: float
+    best: object
+    history: list
+
+    def evaluate(self, design) -> Evaluation:
+        """Evaluate a batch ``(B, n)`` or one ``(n,)`` vector; raises :class:`BudgetExhausted`."""
+
+    def merit(self, evaluation: Evaluation) -> np.ndarray:
+        """One number per row for an optimiser that cannot see constraints."""
 
 
 class Optimiser(Component, ABC):
@@ -47,7 +144,7 @@ class Optimiser(Component, ABC):
     sees_constraints: ClassVar[bool] = False
 
     @abstractmethod
-    def search(self, problem: Problem, x0: np.ndarray, budget: int, rng: np.random.Generator):
+    def search(self, problem: ProblemProtocol, x0: np.ndarray, budget: int, rng: np.random.Generator):
         """Minimise from ``x0`` (n,) using at most ``budget`` evaluations.
 
         Returns the point the method itself would return (n,), or ``None``;
@@ -93,7 +190,7 @@ class OptimisationResult:
     wall_time: float
 
 
-def optimise(problem: Problem, optimiser: Optimiser, seed: int) -> OptimisationResult:
+def optimise(problem: ProblemProtocol, optimiser: Optimiser, seed: int) -> OptimisationResult:
     """Run ``optimiser`` on ``problem`` with the problem's budget and ``seed``."""
     if problem.budget is None:
         raise ValueError("an optimisation needs a budget (Problem(budget=N))")
@@ -126,7 +223,7 @@ def optimise(problem: Problem, optimiser: Optimiser, seed: int) -> OptimisationR
 class _Slice:
     """The problem as one start of a multistart sees it: a budget ending at ``stop_at``."""
 
-    def __init__(self, problem: Problem, stop_at: int):
+    def __init__(self, problem: ProblemProtocol, stop_at: int):
         self._problem = problem
         self._stop_at = stop_at
 

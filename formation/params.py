@@ -204,7 +204,7 @@ def bind_params(owner: str, declared: Sequence[Param], given: dict[str, Any]) ->
     by_name = {p.name: p for p in declared}
     for name in given:
         if name not in by_name:
-            from .registry import suggest
+            from .suggest import suggest
 
             raise PluginError(f"{name}: unknown parameter of {owner}{suggest(name, by_name)}")
     values = {}

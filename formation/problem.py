@@ -19,50 +19,12 @@ import numpy as np
 
 from .api import simulate
 from .objective import ObjectiveSpec, bound_labels
+# the optimiser contract declares what a batch's results are and how a spent budget is signalled;
+# the concrete problem answers with them (formation.problem.BudgetExhausted / Evaluation, as before)
+from .optimiser import BudgetExhausted, Evaluation
 from .scenario import Scenario
 
-
-class BudgetExhausted(Exception):
-    """Raised by :meth:`Problem.evaluate` once the evaluation budget is spent."""
-
-
-@dataclass
-class Evaluation:
-    """Results of one batch, every array with leading dimension B.
-
-    Attributes
-    ----------
-    design : ndarray, shape (B, n)
-    objective : ndarray, shape (B,)
-        What the optimiser minimises (penalties applied in penalty mode).
-    constraints : ndarray, shape (B, m)
-        ``g <= 0`` when satisfied; ``m = 0`` in penalty mode.
-    feasible : ndarray of bool, shape (B,)
-        No failure and every constraint satisfied.
-    failure : list of (str or None)
-    settled : ndarray of bool
-    metrics : dict of str to ndarray (B,)
-    wall_time : ndarray, shape (B,)
-        Seconds of the batch's simulation, shared equally.
-    """
-
-    design: np.ndarray
-    objective: np.ndarray
-    constraints: np.ndarray
-    feasible: np.ndarray
-    failure: list
-    settled: np.ndarray
-    metrics: dict[str, np.ndarray]
-    wall_time: np.ndarray
-
-    def __len__(self) -> int:
-        return len(self.objective)
-
-    def take(self, rows) -> "Evaluation":
-        rows = np.asarray(rows)
-        return Evaluation(self.design[rows], self.objective[rows], self.constraints[rows],
-                          self.feasible[rows], [self.failure[i] for i in rows], self.settled[rows],
-                          {k: v[rows] for k, v in self.metrics.items()}, self.wall_time[rows])
+__all__ = ["BudgetExhausted", "Evaluation", "Best", "Problem"]
 
 
 @dataclass
@@ -86,7 +48,8 @@ class Best:
 
 @dataclass
 class Problem:
-    """The optimisation problem of a scenario.
+    """The optimisation problem of a scenario (it implements
+    :class:`formation.optimiser.ProblemProtocol`, all an optimiser sees).
 
     Parameters
     ----------
@@ -157,6 +120,11 @@ class Problem:
     @property
     def x0(self) -> np.ndarray:
         return self.scenario.design.initial
+
+    @property
+    def fd_steps(self) -> np.ndarray:
+        """Relative forward-difference step per variable (``nan`` where the design gives none)."""
+        return self.scenario.design.fd_steps
 
     @property
     def constrained(self) -> bool:

@@ -10,12 +10,12 @@ of installed names.
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
 from importlib import metadata
 from typing import Any
 
-from .errors import PluginError
+from .errors import UNREGISTERED, PluginError, set_distribution_namer
+from .suggest import suggest  # noqa: F401  (formation.registry.suggest, as before)
 
 GROUPS = {
     "dynamics": "formation.dynamics",
@@ -26,16 +26,9 @@ GROUPS = {
     "limits": "formation.limits",
     "checks": "formation.checks",
     "metrics": "formation.metrics",
+    "filters": "formation.filters",
     "optimisers": "formation.optimisers",
 }
-
-
-def suggest(name: str, known) -> str:
-    """`` (did you mean 'x'?)`` for the closest known names, or an empty string."""
-    close = difflib.get_close_matches(str(name), [str(k) for k in known], n=3, cutoff=0.6)
-    if not close:
-        return ""
-    return " (did you mean " + " or ".join(repr(c) for c in close) + "?)"
 
 
 @dataclass
@@ -85,17 +78,20 @@ class Entry:
 
 
 def _interface(group: str):
-    """The base class of every plug-in of ``group``; ``None`` for a group the toolkit does not know."""
-    from . import interfaces
+    """The base class of every plug-in of ``group``; ``None`` for a group the toolkit does not know.
 
-    if group == "optimisers":
-        from .optimiser import Optimiser
+    The bases are the public contracts, the layer below the registry (docs/architecture.md,
+    "Layers"): :mod:`formation.interfaces` and the optimiser contract :mod:`formation.optimiser`,
+    which depends on a problem protocol only (never on the concrete problem, the API layer).
+    """
+    from . import interfaces, optimiser
 
-        return Optimiser
     return {"dynamics": interfaces.Dynamics, "terms": interfaces.ControllerTerm,
             "schedules": interfaces.GainSchedule, "leaders": interfaces.Leader,
             "obstacles": interfaces.Obstacle, "limits": interfaces.Limits,
-            "checks": interfaces.FailureCheck, "metrics": interfaces.Metric}.get(group)
+            "checks": interfaces.FailureCheck, "metrics": interfaces.Metric,
+            "filters": interfaces.SafetyFilter,
+            "optimisers": optimiser.Optimiser}.get(group)
 
 
 def _not_a_plugin(group: str, obj) -> str | None:
@@ -179,3 +175,16 @@ def reset_registry() -> None:
     """Forget discovered plug-ins (after installing one at run time, or in tests)."""
     global _REGISTRY
     _REGISTRY = None
+
+
+def distribution_of(group: str, name: str) -> str:
+    """The distribution that registered ``name`` in ``group``, or ``"an unregistered class"``."""
+    for entry in registry().entries(group):
+        if entry.name == name:
+            return entry.distribution
+    return UNREGISTERED
+
+
+# the engine's PluginFailure names a failing plug-in's distribution through this (the engine,
+# a lower layer, does not import the registry)
+set_distribution_namer(distribution_of)

@@ -106,6 +106,10 @@ class RobustSpec:
     race : bool
         For ``worst``: stop simulating a candidate's remaining draws once it
         has failed too often or its worst so far reaches the incumbent's.
+    extra_draws : tuple of dict
+        Draws (``{path: value}`` each) simulated after the ``draws`` sampled
+        ones: the failed validation draws a validated study
+        (:class:`Validation`) adds to the training set.
     """
 
     statistic: Statistic = field(default_factory=Statistic)
@@ -113,10 +117,56 @@ class RobustSpec:
     seed: int | None = None
     max_failure_rate: float = 0.0
     race: bool = True
+    extra_draws: tuple = ()
 
     def as_dict(self) -> dict:
-        return {"statistic": self.statistic.label, "draws": self.draws, "seed": self.seed,
-                "max_failure_rate": self.max_failure_rate, "race": self.race}
+        out = {"statistic": self.statistic.label, "draws": self.draws, "seed": self.seed,
+               "max_failure_rate": self.max_failure_rate, "race": self.race}
+        if self.extra_draws:  # absent otherwise: earlier run directories stay resumable
+            out["extra_draws"] = [dict(d) for d in self.extra_draws]
+        return out
+
+
+@dataclass(frozen=True)
+class Validation:
+    """Out-of-sample validation of a robust optimisation (``--validate``).
+
+    A validation pool of ``draws`` draws comes from the uncertainty section
+    with the study's draw seed, in a stream of its own
+    (:data:`~formation.uncertainty.VALIDATION_STREAM`): neither the training
+    draws nor any seed's test draws are among them. Each round runs the
+    optimiser from the previous round's best design on the training draws
+    plus the failed validation draws collected so far, then simulates its
+    best design on the whole pool and adds up to ``add`` of the draws it
+    failed (the furthest past their limit first). It stops after ``rounds``
+    rounds, or when a round would repeat the last one. The design returned
+    is, of the rounds feasible on their training draws with no failed
+    validation draw, the one with the best worst case over the pool (the same
+    pool for every round); if there is none, the one that failed least.
+
+    Attributes
+    ----------
+    draws : int
+        Size of the validation pool.
+    rounds : int
+        Largest number of optimiser runs.
+    add : int
+        Failed validation draws added to the training draws per round.
+    """
+
+    draws: int
+    rounds: int = 4
+    add: int = 8
+
+    def __post_init__(self):
+        for name, value, low in (("--validate", self.draws, 1), ("--validate-rounds", self.rounds, 1),
+                                 ("--validate-add", self.add, 1)):
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < low \
+                    or value > 1_000_000:
+                raise RobustError(f"{name}: expected an integer from {low} to 1000000, got {value!r}")
+
+    def as_dict(self) -> dict:
+        return {"draws": int(self.draws), "rounds": int(self.rounds), "add": int(self.add)}
 
 
 def failure_interval(failures: int, count: int, confidence: float = CONFIDENCE) -> tuple[float, float]:

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -44,15 +45,20 @@ class RobustEvaluator:
     spec : ObjectiveSpec
         With ``robust`` set.
     executor : Executor, optional
+    draw_values : list of dict, optional
+        The draws to use instead of the spec's (a validation pool).
     """
 
-    def __init__(self, scenario, spec, executor=None):
+    def __init__(self, scenario, spec, executor=None, draw_values=None):
         check_robust(scenario)
         self.spec = spec
         self.robust = spec.robust
         self.executor = executor
         uncertainty = scenario.uncertainty
-        self.draw_values = uncertainty.sample(self.robust.draws, self.robust.seed)
+        if draw_values is None:
+            draw_values = uncertainty.sample(self.robust.draws, self.robust.seed) + \
+                [dict(d) for d in self.robust.extra_draws]
+        self.draw_values = [dict(d) for d in draw_values]
         self.seed = uncertainty.seed_of(self.robust.seed)
         self.draws = DrawSet(scenario, self.draw_values)
         self.count = len(self.draws)
@@ -115,6 +121,34 @@ class RobustEvaluator:
         self.skipped += int(np.sum(~done))
         return self._evaluation(design, metrics, failure, partial, done,
                                 time.perf_counter() - start)
+
+    def inspect(self, design: np.ndarray) -> "DrawCheck":
+        """One design (n,) on every draw, without racing: which draws fail, and how badly."""
+        design = np.atleast_2d(np.asarray(design, dtype=np.float64))[:1]
+        outcome = self.draws.run(design, None, self.executor)
+        failure = draw_failures(outcome, self.draws.cap)
+        failed = self._failed(outcome.metrics, failure)[0]
+        values = self._values(outcome.metrics, outcome.partial, failed)[0]
+        self.simulated += self.count
+        return DrawCheck(failed, values, self._severity(outcome.metrics, failure)[0])
+
+    def _severity(self, metrics, failure) -> np.ndarray:
+        """How far each run (C, K) is past its worst check or bound (0 when none says)."""
+        flat = {name: values.reshape(-1) for name, values in metrics.items()}
+        shape = failure.shape
+        worst = np.zeros(shape)
+        for check in self.checks:
+            margin = check.margin(flat)
+            if margin is not None:
+                margin = np.nan_to_num(np.asarray(margin, dtype=np.float64).reshape(shape), nan=0.0)
+                worst = np.maximum(worst, np.where(failure == check.reason, margin, 0.0))
+        for bound in self.spec.constraints:
+            values = np.nan_to_num(metrics[bound.metric], nan=0.0)
+            if bound.min is not None:
+                worst = np.maximum(worst, bound.min - values)
+            if bound.max is not None:
+                worst = np.maximum(worst, values - bound.max)
+        return worst
 
     def _stages(self):
         if not self.racing:
@@ -226,6 +260,39 @@ class RobustEvaluator:
         ordered = np.sort(margin, axis=1)[:, ::-1]
         index = min(self.allowed, ordered.shape[1] - 1)
         return np.maximum(ordered[:, index], -1e10)
+
+
+@dataclass
+class DrawCheck:
+    """One design on each of K draws (:meth:`RobustEvaluator.inspect`), arrays (K,).
+
+    Attributes
+    ----------
+    failed : ndarray of bool
+        A check fired, the run never settled, or a metric left a bound.
+    values : ndarray
+        The objective metric of each draw that did not fail (``nan`` where it did).
+    severity : ndarray
+        How far past its check's or bound's limit each draw is (0 without a margin).
+    """
+
+    failed: np.ndarray
+    values: np.ndarray
+    severity: np.ndarray
+
+    @property
+    def failures(self) -> int:
+        return int(np.sum(self.failed))
+
+    def worst(self, sense: str = "min") -> float | None:
+        value = Statistic("worst").reduce(self.values[None], sense)[0]
+        return None if np.isnan(value) else float(value)
+
+    def hardest_failures(self, count: int) -> list[int]:
+        """Up to ``count`` failed draws, the furthest past their limit first."""
+        failed = np.flatnonzero(self.failed)
+        order = np.lexsort((failed, -self.severity[failed]))
+        return [int(k) for k in failed[order][:count]]
 
 
 def _failure_text(failure, failed, feasible) -> str | None:

@@ -10,6 +10,7 @@ declares the design vector. Loading checks every field; an error names
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import os
 from importlib import resources
@@ -28,7 +29,7 @@ from .interfaces import SettlingMetric
 from .objective import parse_objective
 from .overrides import apply_overrides
 from .params import REQUIRED, Param
-from .registry import suggest
+from .suggest import suggest
 from .uncertainty import inline_samples, parse_uncertainty
 from .validate import Where
 from .yamlio import LocatedDict, LocatedList, decode, load_text, read_file
@@ -52,11 +53,35 @@ AGENTS = (
 )
 MAX_STEPS = 100_000_000
 """Longest run, in steps: beyond it a horizon is almost certainly a typo."""
-DEFAULT_METRICS = ("min-agent-distance", "min-obstacle-clearance", "saturated-steps", "peak-speed",
-                   "final-leader-distance",
-                   "control-effort")
-REQUIRED_METRICS = {"min_agent_distance": "min-agent-distance",
-                    "min_obstacle_distance": "min-obstacle-clearance"}
+DEFAULTS_FILE = "_defaults.yaml"
+"""The defaults that name plug-ins (default and required metrics), data bundled beside the
+scenarios (``scenarios/_defaults.yaml``): the core names no built-in plug-in."""
+
+
+@functools.cache
+def _defaults() -> tuple[tuple[str, ...], dict[str, str]]:
+    source = f"{DEFAULTS_FILE} (bundled)"
+    ref = resources.files("formation.scenarios") / DEFAULTS_FILE
+    tree = load_text(decode(ref.read_bytes(), source), source)
+    return tuple(str(k) for k in tree["metrics"]), {str(k): str(v) for k, v in tree["required"].items()}
+
+
+def default_metrics() -> tuple[str, ...]:
+    """Kinds of the metrics a scenario without a ``metrics:`` section measures, in order."""
+    return _defaults()[0]
+
+
+def required_metrics() -> dict[str, str]:
+    """Result name -> metric kind of the metrics every scenario measures (added when missing)."""
+    return dict(_defaults()[1])
+
+
+def __getattr__(name):  # DEFAULT_METRICS and REQUIRED_METRICS, as before, read from the data
+    if name == "DEFAULT_METRICS":
+        return default_metrics()
+    if name == "REQUIRED_METRICS":
+        return required_metrics()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 class Scenario:
@@ -171,6 +196,8 @@ class Scenario:
                                   batch, axis=0)
                 for p in term.gain_params()}
         params.components["schedule"] = _tunables(model.schedule, batch)
+        if model.filter is not None:
+            params.components["filter"] = _tunables(model.filter, batch)
         for metric in model.all_metrics:
             params.components[f"metrics.{metric.result_name}"] = _tunables(metric, batch)
         for target, values in self.design.effective(design):
@@ -216,7 +243,7 @@ def _write_target(tree: dict, var: DesignVariable, value: float) -> None:
 def bundled_names() -> list[str]:
     """Names of the scenarios installed with the package."""
     return sorted(p.name[:-5] for p in resources.files("formation.scenarios").iterdir()
-                  if p.name.endswith(".yaml"))
+                  if p.name.endswith(".yaml") and not p.name.startswith("_"))
 
 
 def resolve(path_or_name: str | Path) -> tuple[str, str]:
@@ -303,12 +330,13 @@ def build(tree: LocatedDict, source: str) -> Scenario:
     obstacles = _list_of(w, tree, "obstacles", "obstacles", dim)
     terms, schedule, gains = _controller(w, tree)
     limits, _ = w.component(tree, "limits", "limits", "limits")
+    safety = _filter(w, tree, limits, dynamics, dt)
     checks = [c for c, _ in _components(w, tree, "checks", "checks")]
     settling, settling_node = w.component(tree, "settling", "settling", "metrics")
     if not isinstance(settling, SettlingMetric):
         raise w.error(settling_node, "kind", "settling.kind", "expected a settling metric "
                       "(paper-settling, hold-band-settling or another SettlingMetric)")
-    metrics = _metrics(w, tree)
+    metrics = _metrics(w, tree, safety)
     positions, velocities = build_initial(w, agents, count, dim, leader)
     ratio = horizon / dt
     if not ratio <= MAX_STEPS:  # also an overflow to inf (a subnormal dt)
@@ -316,7 +344,7 @@ def build(tree: LocatedDict, source: str) -> Scenario:
                       f"(horizon / dt), got {ratio:.3g} (time.dt = {dt:g})")
     steps = int(math.floor(ratio + 1e-9))
     model = Model(dynamics, terms, schedule, leader, obstacles, limits, checks, settling, metrics,
-                  positions, velocities, dt, steps, order)
+                  positions, velocities, dt, steps, order, filter=safety)
     design = parse_design(w, tree, model, schedule.modes)
     resolve_design_targets(w, tree, model, gains, design, schedule.modes)
     objective = parse_objective(w, tree, [m.result_name for m in model.all_metrics])
@@ -360,19 +388,27 @@ def _list_of(w: Where, tree, key, group, dim):
     return built
 
 
-def _metrics(w: Where, tree):
+def _metrics(w: Where, tree, safety=None):
     if "metrics" in tree:
         metrics = [m for m, _ in _components(w, tree, "metrics", "metrics")]
     else:
         from .registry import registry
 
-        metrics = [registry().get("metrics", kind)() for kind in DEFAULT_METRICS]
+        metrics = [registry().get("metrics", kind)() for kind in default_metrics()]
     names = [m.result_name for m in metrics]
-    for result, kind in REQUIRED_METRICS.items():
+    for result, kind in required_metrics().items():
         if result not in names:
             from .registry import registry
 
             metrics.append(registry().get("metrics", kind)())
+    if safety is not None:  # what the filter did is reported whenever there is one
+        from .registry import registry
+
+        names = [m.result_name for m in metrics]
+        for kind in safety.report_metrics:
+            cls = registry().get("metrics", kind)
+            if cls.result_name not in names:
+                metrics.append(cls())
     seen = set()
     for i, metric in enumerate(metrics):
         if metric.result_name in seen or metric.result_name == "settling_time":
@@ -385,7 +421,7 @@ def _metrics(w: Where, tree):
 
 def _controller(w: Where, tree):
     node = w.mapping(tree, "controller", "controller")
-    w.keys(node, "controller", ["terms", "schedule", "gains"])
+    w.keys(node, "controller", ["terms", "schedule", "gains", "filter"])
     terms_node = w.mapping(node, "terms", "controller.terms")
     terms = {}
     for term_id in terms_node:
@@ -396,6 +432,25 @@ def _controller(w: Where, tree):
     schedule, _ = w.component(node, "schedule", "controller.schedule", "schedules")
     gains = _gain_table(w, node, terms, schedule.modes)
     return terms, schedule, gains
+
+
+def _filter(w: Where, tree, limits, dynamics, dt):
+    """The safety filter of ``controller.filter`` (absent or null: none), attached to its neighbours."""
+    node = tree.get("controller")
+    if not isinstance(node, dict) or node.get("filter") is None:
+        return None
+    safety, filter_node = w.component(node, "filter", "controller.filter", "filters")
+    try:
+        safety.attach(limits, dynamics, dt)
+    except ValueError as exc:
+        message = str(exc)
+        field, _, rest = message.partition(": ")
+        if field in {p.name for p in safety.params} and rest:
+            raise w.error(filter_node, field if field in filter_node else "kind",
+                          f"controller.filter.{field}", rest) from None
+        raise w.error(node, "filter", "controller.filter",
+                      f"{safety.display_name()}: {message}") from None
+    return safety
 
 
 def _gain_table(w: Where, node, terms, modes):

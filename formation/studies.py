@@ -102,7 +102,7 @@ def robust_objective(scenario, statistic=None, draws=None, seed=None, max_failur
 def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: int = 0,
              options: dict | None = None, robust=None, draws=None, draw_seed=None,
              max_failure_rate=None, prefilter: str = "none", executor=None, out=None,
-             listeners=()) -> StudyReport:
+             listeners=(), validate=None) -> StudyReport:
     """Tune the scenario's design vector with an optimiser plug-in.
 
     Parameters
@@ -123,15 +123,27 @@ def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: 
         resumed when it holds the same run.
     listeners : sequence of callable
         Called after every batch as ``listener(problem, evaluation, first_index)``.
+    validate : Validation or int, optional
+        Robust studies only: rounds of optimisation, each checked on a
+        validation pool of independent draws whose failed draws join the
+        training draws of the next round; the best validated round is
+        returned (:class:`~formation.robust.Validation`; an int is the pool
+        size). ``out`` then holds one run directory per round, ``round-0``,
+        ``round-1``, ..., and the chosen round's best.yaml and result.json.
 
     Returns
     -------
     StudyReport
+        For a validated study, of the round chosen; ``summary["validation"]``
+        lists every round.
     """
     from .study import run_study
 
     spec = robust_objective(scenario, robust, draws, draw_seed, max_failure_rate)
     out = None if out is None else Path(out)
+    if validate is not None:
+        return _validated(scenario, method, budget, seed, dict(options or {}), spec, validate,
+                          prefilter, executor, out, list(listeners))
     result, problem = run_study(scenario, method, dict(options or {}), budget, seed, out,
                                 listeners=list(listeners), prefilter=prefilter, spec=spec,
                                 executor=executor)
@@ -147,6 +159,88 @@ def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: 
         write_json(out / "result.json", summary)
         write_optimize_figures(out, scenario, result, method)
     return StudyReport(summary, result, problem, out)
+
+
+def _validated(scenario, method, budget, seed, options, spec, validate, prefilter, executor, out,
+               listeners) -> StudyReport:
+    """Optimise, validate out of sample, add the failed validation draws, repeat."""
+    import shutil
+
+    from .robust import RobustError, Validation
+    from .robust_problem import RobustEvaluator
+    from .scenario import build
+    from .study import run_study
+    from .uncertainty import VALIDATION_STREAM
+
+    validation = validate if isinstance(validate, Validation) else Validation(validate)
+    if spec.robust is None:
+        raise RobustError("--validate: only with --robust STAT (or objective.robust in the scenario)")
+    seed_of = scenario.uncertainty.seed_of(spec.robust.seed)
+    pool = scenario.uncertainty.sample(validation.draws, seed_of, stream=VALIDATION_STREAM)
+    checker = RobustEvaluator(scenario, spec, executor, draw_values=pool)
+    sense = checker.senses.get(spec.metric, "min")
+    current, added, rounds, runs = scenario, [], [], []
+    for r in range(validation.rounds):
+        round_spec = dataclasses.replace(spec, robust=dataclasses.replace(
+            spec.robust, extra_draws=tuple(pool[k] for k in added)))
+        run_dir = None if out is None else out / f"round-{r}"
+        result, problem = run_study(current, method, options, budget, seed, run_dir,
+                                    listeners=listeners, prefilter=prefilter, spec=round_spec,
+                                    executor=executor)
+        check = checker.inspect(result.best_design)
+        runs.append((result, problem))
+        rounds.append({"round": r, "training_draws": problem.robust.count,
+                       "best_objective": result.best_objective, "feasible": bool(result.feasible),
+                       "evaluations": int(result.evaluations), "wall_time": result.wall_time,
+                       "validation_failures": check.failures,
+                       "validation_worst": check.worst(sense),
+                       "best_design": [float(x) for x in result.best_design]})
+        new = [k for k in check.hardest_failures(len(pool)) if k not in added][:validation.add]
+        rounds[-1]["added_draws"] = new
+        stalled = r > 0 and np.array_equal(result.best_design, runs[-2][0].best_design)
+        if (stalled and not new) or (check.failures and not new):
+            break  # the next round would repeat this one
+        added += new
+        current = build(scenario.with_design(result.best_design), scenario.source)
+    chosen = _choose_round(rounds, sense)
+    result, problem = runs[chosen]
+    robust = robust_summary(problem)
+    robust["simulations"] = sum(p.robust.simulated for _, p in runs)
+    robust["skipped_by_racing"] = sum(p.robust.skipped for _, p in runs)
+    total = robust["simulations"] + robust["skipped_by_racing"]
+    robust["skipped_share"] = robust["skipped_by_racing"] / total if total else 0.0
+    robust["validation_simulations"] = checker.simulated
+    first = runs[0][1]
+    summary = summarise(scenario, method, seed, result, *initial_objective(scenario, first))
+    summary["evaluations_all_rounds"] = sum(int(r.evaluations) for r, _ in runs)
+    summary["wall_time_all_rounds"] = sum(r.wall_time for r, _ in runs)
+    summary["prefilter"] = {"name": prefilter, "rejected": problem.rejected,
+                            "simulated": problem.evaluations - problem.rejected}
+    summary["robust"] = robust
+    passed = rounds[chosen]["validation_failures"] == 0 and rounds[chosen]["feasible"]
+    summary["validation"] = {**validation.as_dict(), "seed": seed_of, "stream": VALIDATION_STREAM,
+                             "passed": bool(passed), "chosen_round": chosen, "rounds": rounds}
+    if out is not None:
+        from .figures.run_figures import write_optimize_figures
+        from .output import write_json
+
+        shutil.copyfile(out / f"round-{chosen}" / "best.yaml", out / "best.yaml")
+        write_json(out / "result.json", summary)
+        write_optimize_figures(out, scenario, result, method)
+    return StudyReport(summary, result, problem, out)
+
+
+def _choose_round(rounds: list[dict], sense: str = "min") -> int:
+    """The round to return: of those feasible with no failed validation draw, the best worst
+    case over the validation pool (the same pool for every round); else the fewest failures."""
+    sign = -1.0 if sense == "max" else 1.0
+
+    def worst(row):
+        return np.inf if row["validation_worst"] is None else sign * row["validation_worst"]
+
+    return min(range(len(rounds)), key=lambda i: (not rounds[i]["feasible"],
+                                                  rounds[i]["validation_failures"],
+                                                  worst(rounds[i]), i))
 
 
 def robust_summary(problem) -> dict | None:

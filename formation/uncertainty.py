@@ -21,7 +21,10 @@ Example::
 perturbs the nominal value); ``mean``, ``std``, ``low`` and ``high`` are a
 number or one number per component of the field. Draw ``k`` of seed ``s``
 comes from its own random stream (``SeedSequence(s, spawn_key=(k,))``), so
-the first 64 draws of a 256-draw set are the 64-draw set.
+the first 64 draws of a 256-draw set are the 64-draw set. A validated study
+(``--validate``) draws its validation pool from another family of streams,
+``SeedSequence(s, spawn_key=(VALIDATION_STREAM, k))``: a spawn key of
+length two, so no seed's ordinary draws (training or test) are among them.
 """
 
 from __future__ import annotations
@@ -45,6 +48,8 @@ DISTRIBUTION = Param("distribution", "-", "normal or uniform", REQUIRED, kind="s
                      choices=DISTRIBUTIONS)
 SAMPLES_FILE = Param("samples_file", "-", "YAML file of explicit draws, relative to the scenario",
                      None, kind="str", optional=True)
+VALIDATION_STREAM = 1
+"""First spawn-key word of the validation draws (:meth:`Uncertainty.sample` ``stream``)."""
 FIXED_SECTIONS = ("name", "description", "design", "objective", "references", "uncertainty")
 """Sections a draw may not change: they define the study, not the conditions."""
 
@@ -110,15 +115,25 @@ class Uncertainty:
             return None
         return self.seed if seed is None else int(seed)
 
-    def sample(self, count: int | None = None, seed: int | None = None) -> list[dict[str, Any]]:
+    def sample(self, count: int | None = None, seed: int | None = None,
+               stream: int | None = None) -> list[dict[str, Any]]:
         """``count`` draws (default :attr:`draws`), each ``{path: value}`` in declaration order.
+
+        ``stream`` (random draws only) selects another family of streams:
+        draw ``k`` then comes from ``SeedSequence(seed, spawn_key=(stream, k))``,
+        independent of every seed's ordinary draws (:data:`VALIDATION_STREAM`).
 
         Raises
         ------
         ScenarioError
-            More explicit draws asked for than the section holds.
+            More explicit draws asked for than the section holds, or a
+            ``stream`` of explicit draws.
         """
         count = self.draws if count is None else int(count)
+        if self.samples and stream is not None:
+            raise ScenarioError("expected random draws (uncertainty.vary) for a validation pool; "
+                                "this section gives explicit samples", path="uncertainty.samples",
+                                source="--validate")
         if self.samples:
             if count > len(self.samples):
                 raise ScenarioError(f"expected at most {len(self.samples)} draws (the explicit "
@@ -128,7 +143,8 @@ class Uncertainty:
         seed = self.seed_of(seed)
         draws = []
         for k in range(count):
-            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(k,)))
+            key = (k,) if stream is None else (int(stream), k)
+            rng = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=key))
             draws.append({v.path: v.draw(rng) for v in self.variations})
         return draws
 

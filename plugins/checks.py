@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from formation.interfaces import FailureCheck
+from formation.kernels import CheckKernels, Packed
 from formation.params import Param
 
 
@@ -20,6 +21,11 @@ class AgentSeparation(FailureCheck):
     reason = "agent collision"
     params = (Param("min_distance", "m", "smallest allowed distance between agent centres", 2.0,
                     lower=0.0),)
+
+    kernels = CheckKernels(failed="formation.plugins.checks_kernels:separation", reads=("closest_pair_distance",))
+
+    def kernel_pack(self, layout):
+        return Packed([self.min_distance])
 
     def failed(self, ctx):
         return np.min(ctx.distances, axis=(1, 2)) < self.min_distance
@@ -42,6 +48,11 @@ class ObstacleClearance(FailureCheck):
     params = (Param("min_clearance", "m", "smallest allowed distance from an obstacle surface", 1.5,
                     lower=0.0),)
 
+    kernels = CheckKernels(failed="formation.plugins.checks_kernels:clearance", reads=("min_clearance", "obstacle_radius"))
+
+    def kernel_pack(self, layout):
+        return Packed([self.min_clearance])
+
     def failed(self, ctx):
         if ctx.clearance.shape[1] == 0:
             return np.zeros(ctx.batch, dtype=bool)
@@ -55,6 +66,8 @@ class FiniteState(FailureCheck):
     """Any position or velocity is NaN or infinite."""
 
     reason = "non-finite state"
+
+    kernels = CheckKernels(failed="formation.plugins.checks_kernels:finite", reads=("positions", "velocities"))
 
     def failed(self, ctx):
         finite = np.isfinite(ctx.positions).all(axis=(1, 2)) & np.isfinite(ctx.velocities).all(axis=(1, 2))

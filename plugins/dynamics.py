@@ -8,6 +8,7 @@ from typing import ClassVar
 import numpy as np
 
 from formation.interfaces import Dynamics
+from formation.kernels import DynamicsKernels, NoKernel, Packed
 from formation.params import Param
 
 
@@ -33,6 +34,24 @@ class DoubleIntegrator(Dynamics):
     #: configurations formation.testing checks
     conformance_params: ClassVar = [{}, {"integrator": "rk4"}, {"drag": 0.5},
                                     {"integrator": "rk4", "drag": 0.5}]
+
+    kernels = DynamicsKernels(step="formation.plugins.dynamics_kernels:double_integrator")
+
+    def kernel_pack(self, layout):
+        """(integrator, drag, decay, phi1, phi2, dt/2, dt/6, dt^2/2), as :meth:`step` computes them."""
+        dt, drag = float(layout.dt), float(self.drag)
+        if self.integrator == "rk4":
+            kind = 2.0
+        elif self.integrator != "zoh":
+            raise NoKernel(f"integrator={self.integrator!r}")
+        else:
+            kind = 0.0 if drag == 0.0 else 1.0
+        decay = phi1 = phi2 = 0.0
+        if kind == 1.0:
+            decay = math.exp(-drag * dt)             # as step()
+            phi1 = (1.0 - decay) / drag
+            phi2 = (dt - phi1) / drag
+        return Packed([kind, drag, decay, phi1, phi2, 0.5 * dt, dt / 6.0, dt * dt / 2.0])
 
     @property
     def conformance_dissipative(self) -> bool:

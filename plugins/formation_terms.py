@@ -11,6 +11,7 @@ from typing import ClassVar
 import numpy as np
 
 from formation.interfaces import ControllerTerm, column
+from formation.kernels import NoKernel, Packed, TermKernels
 from formation.params import REQUIRED, Param
 
 
@@ -54,6 +55,16 @@ class LeaderOffsetSpring(ControllerTerm):
         {"offsets": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.5], [-1.0, 0.0, -0.5], [0.0, -1.0, 0.0]],
          "frame": "heading"},
     ]
+
+    kernels = TermKernels(accelerate="formation.plugins.terms_kernels:offset_spring",
+                          reads=("positions", "leader_position", "leader_velocity"))
+
+    def kernel_pack(self, layout):
+        """(turns with the heading, the slots (A, D) row by row)."""
+        if self.frame not in ("world", "heading"):
+            raise NoKernel(f"frame={self.frame!r}")
+        self.check_dimensions(layout.agents, layout.dim)
+        return Packed([1.0 if self.frame == "heading" else 0.0, *self._offsets.reshape(-1)])
 
     def validate(self):
         if len({len(o) for o in self.offsets}) != 1:

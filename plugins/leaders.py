@@ -7,6 +7,7 @@ from typing import ClassVar
 import numpy as np
 
 from formation.interfaces import Leader
+from formation.kernels import LeaderKernels, NoKernel, Packed
 from formation.params import REQUIRED, Param
 
 
@@ -30,6 +31,13 @@ class ConstantVelocityLeader(Leader):
         {"start": [-50.0, -50.0], "velocity": [5.0, 5.0]},
         {"start": [0.0, 10.0, 5.0], "velocity": [1.0, -2.0, 0.5]},
     ]
+
+    kernels = LeaderKernels(state="formation.plugins.leaders_kernels:constant_velocity")
+
+    def kernel_pack(self, layout):
+        """(start, velocity)."""
+        return Packed([*np.asarray(self.start, dtype=np.float64),
+                       *np.asarray(self.velocity, dtype=np.float64)])
 
     def validate(self):
         if len(self.start) != len(self.velocity):
@@ -72,6 +80,15 @@ class WaypointLeader(Leader):
         {"waypoints": [[0.0, 0.0], [30.0, 0.0], [30.0, 40.0]], "speed": 2.5},
         {"waypoints": [[0.0, 0.0, 0.0], [10.0, 10.0, 5.0]], "speed": 1.0, "after_end": "stop"},
     ]
+
+    kernels = LeaderKernels(state="formation.plugins.leaders_kernels:waypoints")
+
+    def kernel_pack(self, layout):
+        """(points N, speed, stop at the end, points (N, D), units (N - 1, D), arrival times (N,))."""
+        if self.after_end not in ("continue", "stop"):
+            raise NoKernel(f"after_end={self.after_end!r}")
+        return Packed([len(self._points), float(self.speed), float(self.after_end == "stop"),
+                       *self._points.reshape(-1), *self._units.reshape(-1), *self._arrive])
 
     def validate(self):
         points = self.waypoints

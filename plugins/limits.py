@@ -7,6 +7,7 @@ from typing import ClassVar
 import numpy as np
 
 from formation.interfaces import Limits
+from formation.kernels import LimitsKernels, Packed
 from formation.params import Param
 
 
@@ -32,6 +33,15 @@ class NormClip(Limits):
     #: configurations formation.testing checks
     conformance_params: ClassVar = [{}, {"max_acceleration": 2.0, "max_speed": 10.0},
                                     {"max_acceleration": None}]
+
+    kernels = LimitsKernels(limit="formation.plugins.limits_kernels:norm_clip",
+                            limit_speed="formation.plugins.limits_kernels:speed_clip")
+
+    def kernel_pack(self, layout):
+        """(has an acceleration limit, its value, has a speed limit, its value)."""
+        acc, speed = self.max_acceleration, self.max_speed
+        return Packed([float(acc is not None), 0.0 if acc is None else float(acc),
+                       float(speed is not None), 0.0 if speed is None else float(speed)])
 
     def limit(self, acceleration, velocities):
         if self.max_acceleration is None:

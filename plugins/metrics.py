@@ -7,7 +7,10 @@ from typing import ClassVar
 import numpy as np
 
 from formation.interfaces import Metric, SettlingMetric
+from formation.kernels import MetricKernels, NoKernel, Packed, SettlingKernels
 from formation.params import Param
+
+_K = "formation.plugins.metrics_kernels:"
 
 
 def formation_velocity_error(velocities: np.ndarray, leader_velocity: np.ndarray) -> np.ndarray:
@@ -33,6 +36,11 @@ def formation_velocity_error(velocities: np.ndarray, leader_velocity: np.ndarray
     return spread + np.sqrt(np.sum(lag**2, axis=(-2, -1)))
 
 
+def _error_scratch(layout) -> int:
+    """The velocity error's squares: every pair's, then every agent's lag."""
+    return (layout.agents * (layout.agents - 1) // 2 + layout.agents) * layout.dim
+
+
 class PaperSettling(SettlingMetric):
     """The paper's settling time, exactly as its published numbers were computed.
 
@@ -52,6 +60,16 @@ class PaperSettling(SettlingMetric):
     result_name = "settling_time"
     params = (Param("tolerance", "m/s", "settled when the velocity error is below this", 0.05,
                     lower=0.0, lower_open=True),)
+
+    kernels = SettlingKernels(
+        start=_K + "settling_start_paper", value=_K + "settling_value", done=_K + "settling_done",
+        partial=_K + "paper_partial", update=_K + "paper_update",
+        reads=("state", "dt", "mode", "leader_passed", "velocities", "leader_velocity", "scratch",
+               "sum_workspace"))
+
+    def kernel_pack(self, layout):
+        """(tolerance); ``scratch`` holds the velocity error's squares."""
+        return Packed([self.tolerance], state=6, scratch=_error_scratch(layout))
 
     def error(self, positions, velocities, leader_position, leader_velocity):
         return formation_velocity_error(velocities, leader_velocity)
@@ -107,6 +125,19 @@ class HoldBandSettling(SettlingMetric):
     conformance_params: ClassVar = [{}, {"hold": 1.0, "trigger": "obstacle-passed"},
                                     {"hold": 0.0, "tolerance": 0.5}]
 
+    kernels = SettlingKernels(
+        start=_K + "settling_start_hold", value=_K + "settling_value", done=_K + "settling_done",
+        partial=_K + "hold_partial", update=_K + "hold_update",
+        reads=("state", "t", "mode", "leader_passed", "velocities", "leader_velocity", "scratch",
+               "sum_workspace"))
+
+    def kernel_pack(self, layout):
+        """(tolerance, hold - 1e-9, the clock starts at the gain switch)."""
+        if self.trigger not in ("gain-switch", "obstacle-passed"):
+            raise NoKernel(f"trigger={self.trigger!r}")
+        return Packed([self.tolerance, self.hold - 1e-9, float(self.trigger == "gain-switch")],
+                      state=6, scratch=_error_scratch(layout))
+
     def error(self, positions, velocities, leader_position, leader_velocity):
         return formation_velocity_error(velocities, leader_velocity)
 
@@ -154,6 +185,12 @@ class MinAgentDistance(Metric):
     unit = "m"
     sense = "max"
 
+    kernels = MetricKernels(update=_K + "min_agent_update", value=_K + "value", start=_K + "start_inf",
+                            reads=("state", "closest_pair_distance"))
+
+    def kernel_pack(self, layout):
+        return Packed(state=1)
+
     def init_state(self, batch):
         return {"value": np.full(batch, np.inf)}
 
@@ -188,6 +225,12 @@ class AvoidanceAgentDistance(Metric):
     #: configurations formation.testing checks (the synthetic leader comes within 12-18 m)
     conformance_params: ClassVar = [{}, {"opens_within": 15.0}]
 
+    kernels = MetricKernels(update=_K + "avoidance_agent_update", value=_K + "value", start=_K + "start_inf",
+                            reads=("state", "leader_obstacle_distance", "closest_pair_distance"))
+
+    def kernel_pack(self, layout):
+        return Packed([self.opens_within], state=2)
+
     def init_state(self, batch):
         return {"value": np.full(batch, np.inf), "open": np.zeros(batch, dtype=bool)}
 
@@ -204,6 +247,12 @@ class MinObstacleClearance(Metric):
     unit = "m"
     sense = "max"
 
+    kernels = MetricKernels(update=_K + "min_obstacle_update", value=_K + "value", start=_K + "start_inf",
+                            reads=("state", "min_clearance", "obstacle_radius"))
+
+    def kernel_pack(self, layout):
+        return Packed(state=1)
+
     def init_state(self, batch):
         return {"value": np.full(batch, np.inf)}
 
@@ -218,6 +267,12 @@ class SaturatedSteps(Metric):
     result_name = "saturated_steps"
     unit = "agent-steps"
 
+    kernels = MetricKernels(update=_K + "saturated_update", value=_K + "value",
+                            reads=("state", "saturated"))
+
+    def kernel_pack(self, layout):
+        return Packed(state=1)
+
     def init_state(self, batch):
         return {"value": np.zeros(batch)}
 
@@ -230,6 +285,12 @@ class PeakSpeed(Metric):
 
     result_name = "peak_speed"
     unit = "m/s"
+
+    kernels = MetricKernels(update=_K + "peak_speed_update", value=_K + "value",
+                            reads=("state", "velocities"))
+
+    def kernel_pack(self, layout):
+        return Packed(state=1)
 
     def init_state(self, batch):
         return {"value": np.zeros(batch)}
@@ -244,6 +305,12 @@ class ControlEffort(Metric):
 
     result_name = "control_effort"
     unit = "m^2/s^3"
+
+    kernels = MetricKernels(update=_K + "effort_update", value=_K + "value",
+                            reads=("state", "dt", "acceleration", "scratch", "sum_workspace"))
+
+    def kernel_pack(self, layout):
+        return Packed(state=1, scratch=layout.agents * layout.dim)
 
     def init_state(self, batch):
         return {"value": np.zeros(batch)}
@@ -263,6 +330,12 @@ class FinalLeaderDistance(Metric):
 
     result_name = "final_leader_distance"
     unit = "m"
+
+    kernels = MetricKernels(update=_K + "final_leader_update", value=_K + "value",
+                            reads=("state", "positions", "leader_position"))
+
+    def kernel_pack(self, layout):
+        return Packed(state=1)
 
     def init_state(self, batch):
         return {"value": np.zeros(batch)}

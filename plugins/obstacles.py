@@ -7,6 +7,7 @@ from typing import ClassVar
 import numpy as np
 
 from formation.interfaces import Obstacle
+from formation.kernels import ObstacleKernels, Packed
 from formation.params import REQUIRED, Param
 
 
@@ -30,6 +31,13 @@ class Circle(Obstacle):
         {"center": [0.0, 0.0], "radius": 20.0},
         {"center": [3.0, -2.0, 1.0], "radius": 1.5},
     ]
+
+    kernels = ObstacleKernels(measure="formation.plugins.obstacles_kernels:circle_measure",
+                              radius="formation.plugins.obstacles_kernels:circle_radius")
+
+    def kernel_pack(self, layout):
+        """(centre x, centre y, radius)."""
+        return Packed([self._center[0], self._center[1], float(self.radius)])
 
     def validate(self):
         if len(self.center) not in (2, 3):

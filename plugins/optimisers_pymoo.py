@@ -10,9 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from formation.optimiser import LOCAL_PARAMS, MAX_POPULATION, Optimiser
+from formation.optimiser import LOCAL_PARAMS, MAX_POPULATION, BudgetExhausted, Optimiser
 from formation.params import Param
-from formation.problem import BudgetExhausted
 
 
 def _pymoo_problem(problem, sees_constraints):

@@ -41,7 +41,7 @@ class _Differences:
             if rel.size != problem.n_var:
                 raise ValueError(f"rel_step: expected 1 or {problem.n_var} values, got {rel.size}")
             return rel
-        steps = problem.scenario.design.fd_steps
+        steps = problem.fd_steps
         return np.where(np.isnan(steps), 0.01, steps)
 
     def _store(self, evaluation):

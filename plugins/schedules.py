@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from formation.interfaces import GainSchedule
+from formation.kernels import Packed, ScheduleKernels
 from formation.params import Param
 
 
@@ -12,6 +13,8 @@ class ConstantSchedule(GainSchedule):
     """One gain set for the whole run (mode ``cruise``)."""
 
     modes = ("cruise",)
+
+    kernels = ScheduleKernels(select="formation.plugins.schedules_kernels:constant")
 
     def select(self, ctx, params, state):
         return np.zeros(ctx.batch, dtype=np.int64)
@@ -35,6 +38,11 @@ class LatchedDistanceSwitch(GainSchedule):
         Param("switch_distance", "m", "leader-obstacle distance that switches to avoidance (d_react)",
               50.0, lower=0.0, role="tunable"),
     )
+
+    kernels = ScheduleKernels(select="formation.plugins.schedules_kernels:latched", reads=("state", "leader_obstacle_distance"))
+
+    def kernel_pack(self, layout):
+        return Packed(state=1)
 
     def init_state(self, batch):
         return {"latched": np.zeros(batch, dtype=bool)}
@@ -66,6 +74,13 @@ class HysteresisDistanceSwitch(GainSchedule):
               50.0, lower=0.0, role="tunable"),
         Param("hysteresis", "m", "extra distance before returning to cruise", 10.0, lower=0.0),
     )
+
+    kernels = ScheduleKernels(select="formation.plugins.schedules_kernels:hysteresis",
+                              reads=("state", "leader_obstacle_distance", "leader_passed"))
+
+    def kernel_pack(self, layout):
+        """(hysteresis); the latch in ``state``."""
+        return Packed([self.hysteresis], state=1)
 
     def init_state(self, batch):
         return {"avoiding": np.zeros(batch, dtype=bool)}

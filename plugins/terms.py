@@ -14,7 +14,11 @@ from typing import ClassVar
 import numpy as np
 
 from formation.interfaces import ControllerTerm, column
+from formation.kernels import NoKernel, Packed, TermKernels
 from formation.params import Param
+
+
+_K = "formation.plugins.terms_kernels:"
 
 
 def _assemble(diagonal=None, pairs=None, shape=None):
@@ -62,6 +66,8 @@ class InverseDistanceRepulsion(ControllerTerm):
 
     params = (Param("gain", "m^2/s^2", "repulsion weight (k_ria)", role="gain", lower=0.0),)
 
+    kernels = TermKernels(accelerate=_K + "inverse_distance", reads=("positions",))
+
     def acceleration(self, ctx, params):
         push = np.sum(ctx.relative_positions / ctx.squared_distances[..., None], axis=2)
         return column(params["gain"]) * push
@@ -91,6 +97,8 @@ class UnitVectorRepulsion(ControllerTerm):
 
     params = (Param("gain", "m/s^2", "repulsion weight (k_ria)", role="gain", lower=0.0),)
 
+    kernels = TermKernels(accelerate=_K + "unit_vector", reads=("positions",))
+
     def acceleration(self, ctx, params):
         push = np.sum(ctx.relative_positions / ctx.distances[..., None], axis=2)
         return column(params["gain"]) * push
@@ -119,6 +127,8 @@ class VelocityConsensus(ControllerTerm):
     """
 
     params = (Param("gain", "1/s", "velocity-consensus weight (k_via)", role="gain", lower=0.0),)
+
+    kernels = TermKernels(accelerate=_K + "consensus", reads=("velocities",))
 
     def acceleration(self, ctx, params):
         v = ctx.velocities
@@ -153,6 +163,11 @@ class LeaderRingSpring(ControllerTerm):
         Param("ring_radius", "m", "rest distance from the leader (d0)", 1.5, lower=0.0),
     )
 
+    kernels = TermKernels(accelerate=_K + "ring_spring", reads=("positions", "leader_position"))
+
+    def kernel_pack(self, layout):
+        return Packed([self.ring_radius])
+
     def acceleration(self, ctx, params):
         distance = ctx.leader_distance[..., None]
         pull = ctx.leader_offset / distance * (distance - self.ring_radius)
@@ -181,6 +196,9 @@ class LeaderVelocityMatch(ControllerTerm):
     """
 
     params = (Param("gain", "1/s", "leader velocity-match weight (k_vvl)", role="gain", lower=0.0),)
+
+    kernels = TermKernels(accelerate=_K + "velocity_match",
+                          reads=("velocities", "leader_velocity"))
 
     def acceleration(self, ctx, params):
         mismatch = ctx.velocities - ctx.leader_velocity[:, None, :]
@@ -224,6 +242,18 @@ class ObstaclePowerRepulsion(ControllerTerm):
     )
     #: configurations formation.testing checks
     conformance_params: ClassVar = [{}, {"measure": "surface", "power": 2.0, "reach": 10.0}]
+
+    kernels = TermKernels(
+        accelerate=_K + "obstacle_push", reads=("scratch", "obstacle_direction"),
+        prepare=_K + "obstacle_strengths",
+        prepare_reads=("scratch", "obstacle_distance", "obstacle_radius", "power_workspace"))
+
+    def kernel_pack(self, layout):
+        """(power, measured from the surface); ``scratch`` holds a step's strengths (A, O)."""
+        if self.measure not in ("center", "surface"):
+            raise NoKernel(f"measure={self.measure!r}")
+        return Packed([self.power, 1.0 if self.measure == "surface" else 0.0],
+                      scratch=layout.agents * layout.obstacles)
 
     def acceleration(self, ctx, params):
         distance = ctx.obstacle_distance

@@ -40,7 +40,7 @@ def test_a_model_without_kernels_falls_back_or_is_refused_by_name():
     model = formation.load_scenario("olfati-vs-paper").model
     assert CompiledBackend().unsupported(model)
     assert isinstance(choose(model), NumpyBackend)
-    with pytest.raises(ValueError, match="has no fast-path kernel"):
+    with pytest.raises(ValueError, match="OlfatiSaberAlpha has no kernels"):
         choose(model, "compiled")
 
 

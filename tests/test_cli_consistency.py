@@ -256,7 +256,7 @@ def test_compile_note_when_the_cache_misses(monkeypatch):
     finally:
         notices.set_compile_notice(previous)
     assert len(told) == 2
-    assert told[0].startswith("compiling the fast-path kernels")
+    assert told[0].startswith("compiling the step loop")
     assert told[1].startswith("kernels compiled in ")
 
 
@@ -274,18 +274,20 @@ def test_no_compile_note_when_cached(monkeypatch):
 def test_the_note_looks_at_the_driver_the_run_uses(paper):
     from formation.fast import drivers
 
+    module, _ = drivers.loop_for(paper.model)
     one = paper.candidate_params(paper.design.initial[None, :])
     two = paper.candidate_params(np.repeat(paper.design.initial[None, :], 2, axis=0))
-    assert compile_note.run_drivers(paper.model, one) == [drivers._run_serial]
-    assert compile_note.run_drivers(paper.model, two, 2) == [drivers._run_parallel]
-    assert compile_note.run_drivers(paper.model, two, 1) == [drivers._run_serial]
+    assert compile_note.run_drivers(paper.model, one) == [module.run_serial]
+    assert compile_note.run_drivers(paper.model, two, 2) == [module.run_parallel]
+    assert compile_note.run_drivers(paper.model, two, 1) == [module.run_serial]
 
 
 def test_a_driver_in_memory_will_not_compile(paper):
     from formation.fast import drivers
 
     formation.simulate(paper, None)   # compiles or loads the serial driver
-    assert compile_note.will_compile([drivers._run_serial]) is False
+    module, _ = drivers.loop_for(paper.model)
+    assert compile_note.will_compile([module.run_serial]) is False
 
 
 def test_cli_registers_the_compile_note_only_on_a_terminal(monkeypatch):

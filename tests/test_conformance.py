@@ -33,7 +33,7 @@ def _param(group, name):
     return pytest.param(group, name, id=f"{group}:{name}", marks=marks)
 
 
-@pytest.mark.parametrize("group, name", [_param(g, n) for g, n in PLUGINS])
+@pytest.mark.parametrize("group, name", [_param(g, n) for g, n in PLUGINS if g != kit.FILTERS])
 def test_registered_plugin_conforms(group, name):
     reports = kit.check_registered(group, name)
     report = reports[(group, name)]
@@ -42,7 +42,7 @@ def test_registered_plugin_conforms(group, name):
 
 def test_every_group_is_covered():
     groups = {g for g, _ in PLUGINS}
-    assert groups == set(kit.INTERFACES) | {kit.OPTIMISERS}
+    assert groups == set(kit.INTERFACES) | {kit.OPTIMISERS, kit.FILTERS}
     assert len(PLUGINS) >= 32
 
 
@@ -645,3 +645,66 @@ def test_optimiser_options_are_checked():
             kwargs.pop("batch", None)
             super().__init__(**kwargs)
     fails(Lenient, "batch=0", "was accepted; expected PluginError")
+
+
+# -- safety filters (formation.testing.filters) -----------------------------------------------
+
+@pytest.mark.parametrize("name", [n for g, n in PLUGINS if g == kit.FILTERS])
+def test_registered_filter_conforms(name):
+    report = kit.check_filters(name)[name]
+    assert report.configurations and any(c.startswith("kernel equals") for c in report.checks)
+
+
+def _broken_filters():
+    from formation.plugins.filters import CBF
+
+    class ReturnsInput(CBF):
+        def filter(self, ctx, acceleration, params, state, dt):
+            _, infeasibility, barrier = super().filter(ctx, acceleration, params, state, dt)
+            return acceleration, infeasibility, barrier
+
+    class Mutates(CBF):
+        def filter(self, ctx, acceleration, params, state, dt):
+            out = super().filter(ctx, acceleration, params, state, dt)
+            acceleration[...] = out[0]
+            return out
+
+    class WrongShape(CBF):
+        def filter(self, ctx, acceleration, params, state, dt):
+            out, infeasibility, barrier = super().filter(ctx, acceleration, params, state, dt)
+            return out, infeasibility[:, 0], barrier
+
+    class KernelDisagrees(CBF):
+        """Declares the built-in kernels but keeps less margin in its numpy method."""
+
+        kernels = CBF.kernels
+
+        def filter(self, ctx, acceleration, params, state, dt):
+            params = {**params, "obstacle_margin": np.full(ctx.batch, 0.5)}
+            return super().filter(ctx, acceleration, params, state, dt)
+
+    return [(ReturnsInput, "new array"), (Mutates, "mutated"), (WrongShape, "shape (B, A)"),
+            (KernelDisagrees, "kernel formation.plugins.filter_kernels:cbf_apply")]
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_broken_filters_fail_clearly(case):
+    cls, fragment = _broken_filters()[case]
+    if fragment.startswith("kernel"):
+        pytest.importorskip("numba")
+    with pytest.raises(AssertionError) as info:
+        kit.check_filter(cls, params={"max_acceleration": 2.0}, dims=(2,))
+    message = str(info.value).replace("(3, 4)", "(B, A)")
+    assert cls.__name__ in message and fragment in message, message
+
+
+def test_a_filter_without_kernels_is_checked_on_numpy_alone():
+    from formation.plugins.filters import CBF
+
+    class Plain(CBF):
+        def filter(self, ctx, acceleration, params, state, dt):
+            return super().filter(ctx, acceleration, params, state, dt)
+
+    Plain.kernels = None
+    report = kit.check_filter(Plain, params={"max_acceleration": 2.0}, dims=(2,))
+    assert report.checks and not any(c.startswith("kernel") for c in report.checks)

@@ -217,11 +217,22 @@ def test_threads_out_of_range(paper, references):
 # -- dispatch and fallback --------------------------------------------------------
 
 class CustomMatch(LeaderVelocityMatch):
-    """A third party's subclass of a built-in term: no kernel."""
+    """A third party's subclass that overrides the numpy method: the built-in's kernel no
+    longer matches it, so it has none."""
+
+    def acceleration(self, ctx, params):
+        return 1.0 * super().acceleration(ctx, params)
+
+
+class RenamedMatch(LeaderVelocityMatch):
+    """A subclass that changes no arithmetic: it keeps the built-in's kernels."""
 
 
 class StrictSeparation(AgentSeparation):
     reason = "too close"
+
+    def failed(self, ctx):
+        return super().failed(ctx)
 
 
 def with_custom_term(scenario):
@@ -243,6 +254,16 @@ def test_non_builtin_component_falls_back_to_numpy(paper, references, monkeypatc
     monkeypatch.setattr(fast, "run", no_fast)
     outcome = choose(model).run(model, scenario.candidate_params(references))   # auto: numpy
     assert outcome.failure == [None, None, None]
+
+
+def test_a_subclass_that_keeps_the_arithmetic_keeps_the_kernels(paper, references):
+    scenario = formation.load_scenario("paper", overrides={"time.horizon": 60.0})
+    terms = dict(scenario.model.terms)
+    terms["leader_velocity"] = RenamedMatch()
+    model = dataclasses.replace(scenario.model, terms=terms)
+    assert fast.supports(model)
+    params = scenario.candidate_params(references)
+    assert_identical(engine.run(model, params), fast.run(model, params))
 
 
 def test_subclassed_check_has_no_kernel(paper):
@@ -308,3 +329,121 @@ def test_without_numba_nothing_is_supported(paper, monkeypatch):
     monkeypatch.setattr(fast, "numba", None)
     assert not fast.supports(paper.model)
     assert "numba" in fast.unsupported(paper.model)[0]
+
+
+# -- end to end in 3-D: one composition, its options varied through its data ------------
+
+#: 3-D: a waypoints leader that stops at the end (before the runs settle), world-frame slots,
+#: drag, a hysteresis schedule and hold-band settling. Integrator, drag and trigger are data
+#: of the same kernels, so every variant below runs the one compiled loop.
+SCENARIO_3D = """
+name: fast-3d
+description: 3-D waypoints leader that stops, world-frame slots, drag, hysteresis, hold band.
+time: {dt: 0.1, horizon: 60.0, order: standard}
+agents:
+  count: 4
+  dim: 3
+  initial:
+    frame: leader
+    positions: [[3.0, 0.0, 0.0], [-3.0, 0.0, 0.5], [0.0, 3.0, -0.5], [0.0, -3.0, 0.0]]
+    velocity_noise:
+      scale: 0.2
+      values: [0.3, -0.5, 0.1, 0.7, 0.2, -0.4, -0.6, 0.9, 0.05, 0.4, -0.3, -0.8]
+dynamics: {kind: double-integrator, integrator: rk4, drag: 0.05}
+leader:
+  kind: waypoints
+  waypoints: [[-60.0, -5.0, 10.0], [0.0, 0.0, 12.0], [40.0, 30.0, 15.0]]
+  speed: 5.0
+  after_end: stop
+obstacles:
+  - {kind: circle, center: [-20.0, 6.0, 0.0], radius: 6.0}
+controller:
+  terms:
+    repulsion: {kind: inverse-distance-repulsion}
+    consensus: {kind: velocity-consensus}
+    slots:
+      kind: leader-offset-spring
+      frame: world
+      offsets: [[3.0, 0.0, 0.0], [-3.0, 0.0, 0.5], [0.0, 3.0, -0.5], [0.0, -3.0, 0.0]]
+    match: {kind: leader-velocity-match}
+    obstacle: {kind: obstacle-power-repulsion, reach: 12.0, power: 4.0}
+  schedule: {kind: hysteresis-distance-switch, hysteresis: 5.0}
+  gains:
+    cruise: {repulsion: 0.5, consensus: 0.1, slots: 0.5, match: 1.0, obstacle: 0.0}
+    avoidance: {}
+limits: {kind: norm-clip, max_acceleration: 3.0, max_speed: 12.0}
+checks:
+  - {kind: agent-separation, min_distance: 1.0}
+  - {kind: obstacle-clearance, min_clearance: 0.5}
+  - {kind: finite-state}
+settling: {kind: hold-band-settling, tolerance: 0.05, hold: 2.0, trigger: gain-switch}
+metrics:
+  - {kind: min-agent-distance}
+  - {kind: avoidance-agent-distance, opens_within: 15.0}
+  - {kind: min-obstacle-clearance}
+  - {kind: saturated-steps}
+  - {kind: peak-speed}
+  - {kind: final-leader-distance}
+  - {kind: control-effort}
+design:
+  - {name: k_rep,  sets: controller.gains.avoidance.repulsion, lower: 0, upper: 10, initial: 2.0}
+  - {name: k_cons, sets: controller.gains.avoidance.consensus, lower: 0, upper: 1, initial: 0.1}
+  - {name: k_slot, sets: controller.gains.avoidance.slots, lower: 0, upper: 2, initial: 0.8}
+  - {name: k_vel,  sets: controller.gains.avoidance.match, lower: 0, upper: 3, initial: 1.5}
+  - {name: k_obs,  sets: controller.gains.avoidance.obstacle, lower: 0, upper: 20, initial: 8.0}
+  - {name: d_sw,   sets: controller.schedule.switch_distance, lower: 5, upper: 40, initial: 20.0}
+"""
+
+VARIANTS_3D = {     # name: (overrides, settling cap)
+    "rk4 with drag, clock from the gain switch": ({}, None),
+    "zoh with drag, clock from the passage": ({"dynamics.integrator": "zoh",
+                                               "settling.trigger": "obstacle-passed"}, None),
+    "rk4 without drag, clock from the passage, 2 s cap": ({"dynamics.drag": 0.0,
+                                                           "settling.trigger": "obstacle-passed"},
+                                                          2.0),
+}
+
+
+def scenario_3d(overrides=None):
+    from formation.scenario import scenario_from_text
+
+    return scenario_from_text(SCENARIO_3D, "<fast-3d>", overrides)
+
+
+@needs_numba
+@pytest.mark.parametrize("seed, name", list(enumerate(VARIANTS_3D)), ids=list(VARIANTS_3D))
+def test_3d_waypoints_stop_world_slots_drag_hysteresis_hold_band_bit_identical(seed, name):
+    overrides, cap = VARIANTS_3D[name]
+    scenario = scenario_3d(overrides)
+    model = dataclasses.replace(scenario.model, settling_cap=cap)
+    assert fast.supports(model), fast.unsupported(model)
+    designs = np.vstack([scenario.design.initial, random_designs(scenario, 7, seed=10 + seed)])
+    a, b = both(model, scenario.candidate_params(designs))
+    if fast.power_loop():
+        assert_identical(a, b)
+    else:                                    # the C library's pow: the last bit may differ
+        assert_agree(a, b)
+    # the scenario does what it is for: the leader has stopped (at 22 s) before runs end
+    _, velocity = model.leader.state(30.0, 1)
+    assert np.all(velocity == 0.0)
+    if cap is None:
+        assert np.sum(a.steps * model.dt > 30.0) >= 4 and np.sum(a.settled) >= 4
+
+
+class _Doubling:
+    """A mixin overriding the numpy method ahead of the built-in in the MRO."""
+
+    def acceleration(self, ctx, params):
+        return 2.0 * super().acceleration(ctx, params)
+
+
+class _DoubledMatch(_Doubling, LeaderVelocityMatch):
+    pass
+
+
+def test_a_mixin_override_loses_the_inherited_kernels():
+    from formation.kernels import Layout, NoKernel, TermKernels, resolve
+
+    with pytest.raises(NoKernel, match="overrides acceleration"):
+        resolve(_DoubledMatch(), TermKernels, Layout(4, 2, 1, 0.1))
+    resolve(LeaderVelocityMatch(), TermKernels, Layout(4, 2, 1, 0.1))   # the built-in keeps them

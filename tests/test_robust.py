@@ -243,3 +243,75 @@ def test_designs_of_the_wrong_type_are_refused_by_the_api():
         formation.simulate(scenario, ["1"] * 6)
     with pytest.raises(TypeError, match="record: expected True or False"):
         formation.simulate(scenario, record="yes")
+
+
+def test_validation_draws_come_from_a_stream_of_their_own():
+    uncertainty = paper().uncertainty
+    pool = uncertainty.sample(16, seed=1, stream=1)
+    assert pool == uncertainty.sample(16, seed=1, stream=1)
+    ordinary = [json.dumps(d[NOISE]) for s in (0, 1, 2, 99) for d in uncertainty.sample(64, seed=s)]
+    assert not {json.dumps(d[NOISE]) for d in pool} & set(ordinary)
+    explicit = paper(uncertainty={"samples": [{NOISE: [0.0] * 8}]}).uncertainty
+    with pytest.raises(ScenarioError, match="validation pool"):
+        explicit.sample(1, stream=1)
+
+
+def test_extra_draws_join_the_training_draws():
+    extra = tuple(paper().uncertainty.sample(3, seed=1, stream=1))
+    problem = robust_problem(race=False, draws=4, extra_draws=extra)
+    assert problem.robust.count == 7
+    assert problem.robust.draw_values[4:] == [dict(d) for d in extra]
+    assert problem.spec.robust.as_dict()["extra_draws"] == [dict(d) for d in extra]
+    assert "extra_draws" not in robust_problem(draws=4).spec.robust.as_dict()
+    evaluation = problem.evaluate(np.array([FMINCON]))
+    worst = np.nanmax(evaluate(paper(), FMINCON, draws=4, seed=4).settling_time)
+    from formation.robust_problem import RobustEvaluator
+    alone = RobustEvaluator(problem.scenario, problem.spec, draw_values=list(extra))
+    assert evaluation.objective[0] == max(worst, np.nanmax(alone.inspect(np.array(FMINCON)).values))
+
+
+def test_hardest_failures_come_first_and_the_validated_round_is_chosen():
+    from formation.robust_problem import DrawCheck
+    from formation.studies import _choose_round
+
+    check = DrawCheck(np.array([True, False, True, True]), np.array([np.nan, 30.0, np.nan, np.nan]),
+                      np.array([0.1, 0.0, 0.4, 0.1]))
+    assert check.hardest_failures(2) == [2, 0] and check.failures == 3 and check.worst() == 30.0
+    rounds = [{"feasible": True, "validation_failures": 2, "validation_worst": 31.0},
+              {"feasible": True, "validation_failures": 0, "validation_worst": 33.4},
+              {"feasible": False, "validation_failures": 0, "validation_worst": 30.0},
+              {"feasible": True, "validation_failures": 0, "validation_worst": 33.1}]
+    assert _choose_round(rounds) == 3
+    assert _choose_round(rounds[:1] + rounds[2:3]) == 0
+
+
+WEAK = [5.0, 0.0, 1.0, 1.0, 90.0, 20.0]
+
+
+def test_a_validated_study_adds_the_failed_validation_draws(tmp_path):
+    from formation.robust import Validation
+    from formation.robust_problem import RobustEvaluator
+
+    start = paper(**{"objective.failure": "constraint",
+                     **{f"design[{i}].initial": v for i, v in enumerate(WEAK)}})
+    study = formation.optimize(start, "nelder-mead", budget=1, robust="worst", draws=4,
+                               validate=Validation(32, rounds=3, add=2), out=tmp_path / "v")
+    rounds = study.summary["validation"]["rounds"]
+    pool = start.uncertainty.sample(32, 1, stream=1)
+    spec = dataclasses.replace(start.objective, robust=RobustSpec(draws=4, seed=1))
+    failed = RobustEvaluator(start, spec, draw_values=pool).inspect(np.array(WEAK)).failed
+    assert failed.sum() > 4
+    assert [r["training_draws"] for r in rounds] == [4, 6, 8]
+    added = [k for r in rounds for k in r["added_draws"]]
+    assert len(set(added)) == 6 and all(failed[k] for k in added)
+    assert [r["validation_failures"] for r in rounds] == [int(failed.sum())] * 3
+    assert not rounds[1]["feasible"]  # the added draws fail in training now
+    assert not study.summary["validation"]["passed"]
+    run = json.loads((tmp_path / "v" / "round-2" / "run.json").read_text())
+    assert len(run["objective"]["robust"]["extra_draws"]) == 4
+    best = formation.load_scenario(tmp_path / "v" / "best.yaml")
+    np.testing.assert_array_equal(best.design.initial, study.best_design)
+    with pytest.raises(RobustError, match="--validate: only with --robust"):
+        formation.optimize(start, "nelder-mead", budget=1, validate=8)
+    with pytest.raises(RobustError, match="--validate-add: expected an integer"):
+        Validation(8, add=0)

@@ -77,3 +77,24 @@ def test_robust_optimize_reports_and_resumes(tmp_path):
     assert code == 0 and json.loads(out)["best_objective"] == first["best_objective"]
     code, _, err = run(*args[:-1], "--draw-seed", "5")
     assert code == 2 and "different run" in err
+
+
+def test_validate_options_are_checked_and_reported(tmp_path):
+    cases = [
+        (("optimize", "paper", "--validate", "8"), "--validate: only with --robust"),
+        (("optimize", "paper", "--robust", "worst", "--validate-rounds", "2"),
+         "--validate-rounds: only with --validate N"),
+        (("optimize", "paper", "--robust", "worst", "--validate", "0"), "--validate"),
+        (("optimize", "paper", "--robust", "worst", "--validate", "8", "--validate-add", "x"),
+         "--validate-add"),
+    ]
+    for args, message in cases:
+        code, _, err = run(*args)
+        assert code == 2, args
+        assert message in err and err.count("\n") == 1, (args, err)
+    code, out, _ = run("optimize", "paper", "--method", "random-search", "--option", "batch=5",
+                       "--budget", "5", "--robust", "worst", "--draws", "2", "--validate", "4",
+                       "--validate-rounds", "2", "--out", str(tmp_path / "v"))
+    assert code == 0
+    assert "round 0:" in out and "validation (4 draws)" in out and "validated: round" in out
+    assert (tmp_path / "v" / "best.yaml").is_file() and (tmp_path / "v" / "round-0").is_dir()

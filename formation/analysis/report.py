@@ -254,7 +254,7 @@ def locus_variable(scenario, name: str, mode_index: int):
     """The design variable ``name`` and its index, checked to move the poles of ``mode_index``."""
     names = scenario.design.names
     if name not in names:
-        from ..registry import suggest
+        from ..suggest import suggest
 
         raise AnalysisError(f"--locus-gain: unknown design variable {name!r}{suggest(name, names)}; "
                             f"design variables: {', '.join(names)}")

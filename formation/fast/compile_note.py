@@ -1,12 +1,12 @@
-"""A note while the fast path compiles: numba's disk cache misses on a first run.
+"""A note while the compiled backend compiles: numba's disk cache misses on a first run.
 
 :func:`noting_compile` wraps the drivers' Python entry points (:func:`run`,
-:func:`warmup`). Before a call it looks at the drivers that call will use
-(the serial one for one worker, the parallel one otherwise): one neither
-compiled in this process nor in numba's disk cache for this package's
-sources will compile, so it tells :func:`formation.notices.compile_notice`
-before the call and again with the time taken. Once a driver is in memory
-the check is one attribute test.
+:func:`warmup`). Before a call it looks at the generated drivers that call
+will use (the serial one for one worker, the parallel one otherwise): one
+neither compiled in this process nor in numba's disk cache will compile, so
+it tells :func:`formation.notices.compile_notice` before the call and again
+with the time taken. Once a driver is in memory the check is one attribute
+test.
 
 This module holds no kernel: editing it does not recompile them.
 """
@@ -18,24 +18,29 @@ import time
 
 from .. import notices
 
-COMPILE_NOTE = ("compiling the fast-path kernels (the first run after installing or changing "
-                "formation; cached on disk for later runs) ...")
+COMPILE_NOTE = ("compiling the step loop of this scenario's components (the first run after "
+                "installing or changing them; cached on disk for later runs) ...")
 
 
 def run_drivers(model, params, threads=None, *args, **kwargs) -> list:
-    """The driver :func:`formation.fast.run` will call for these arguments (as its ``_drive``)."""
+    """The generated driver :func:`formation.fast.run` will call for these arguments."""
     from . import drivers
 
     limit = drivers.max_threads()
     workers = min(limit if threads is None else int(threads), params.batch)
-    return [drivers._run_serial if workers <= 1 else drivers._run_parallel]
+    module, _ = drivers.loop_for(model)
+    return [module.run_serial if workers <= 1 else module.run_parallel]
 
 
-def all_drivers(*args, **kwargs) -> list:
-    """Both drivers (:func:`formation.fast.warmup` calls each)."""
+def warm_drivers(model=None, threads=None, *args, **kwargs) -> list:
+    """The drivers :func:`formation.fast.warmup` compiles for ``model`` (none without one)."""
     from . import drivers
 
-    return [drivers._run_serial, drivers._run_parallel]
+    if model is None:
+        return []
+    module, _ = drivers.loop_for(drivers._one_start(model))
+    workers = min(drivers.max_threads() if threads is None else int(threads), 2)
+    return [module.run_serial] + ([module.run_parallel] if workers > 1 else [])
 
 
 def will_compile(dispatchers) -> bool:
@@ -55,7 +60,7 @@ def will_compile(dispatchers) -> bool:
     return False
 
 
-def noting_compile(function, needed=all_drivers):
+def noting_compile(function, needed=warm_drivers):
     """``function`` (a driver entry point) noting a compilation of the drivers ``needed(*args)`` names."""
     @functools.wraps(function)
     def wrapper(*args, **kwargs):

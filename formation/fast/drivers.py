@@ -1,7 +1,7 @@
-"""Drivers: the serial and the parallel loop over candidates, and their Python entry points.
+"""Drivers: a model's batch through its generated loop, serially or on threads.
 
-Candidates are simulated independently, each from its first step to its own
-stop (no compaction needed). The parallel driver hands candidates to
+Candidates are simulated independently, each from its first step to its
+own stop (no compaction needed). The parallel driver hands candidates to
 ``threads`` workers through an atomic counter (load balancing for runs of
 very different lengths); which thread runs a candidate never changes its
 numbers, so results are bit-identical for any thread count.
@@ -14,52 +14,10 @@ import threading
 import numpy as np
 
 from ..engine import CandidateParams, Model, Outcome
-from .codes import N_F, N_I, O_REASON, O_SETTLED, O_STEPS
-from .jit import DRIVER, PARALLEL, cgutils, intrinsic, kernel, numba, prange, types
-from .kernels_loop import _simulate_one
-from .npmath import power_loop
-from .packing import pack
-
-
-@intrinsic
-def _fetch_add(typingctx, array, index, value):
-    """Atomically ``old = array[index]; array[index] += value; return old`` (int64)."""
-    sig = types.int64(array, types.intp, types.int64)
-
-    def codegen(context, builder, signature, args):
-        array_type = signature.args[0]
-        view = context.make_array(array_type)(context, builder, args[0])
-        pointer = cgutils.get_item_pointer(context, builder, array_type, view, [args[1]])
-        return builder.atomic_rmw("add", pointer, args[2], "seq_cst")
-
-    return sig, codegen
-
-
-@kernel(DRIVER)
-def _run_serial(positions, velocities, gains, tune, switch, term_kind, term_par, term_vec, points,
-                units, arrive, centers, radii, check_kind, check_par, metric_kind, metric_par, fpar,
-                ipar, out_values, out_ints):
-    for b in range(positions.shape[0]):
-        _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par, term_vec,
-                      points, units, arrive, centers, radii, check_kind, check_par, metric_kind,
-                      metric_par, fpar, ipar, out_values, out_ints)
-
-
-@kernel(PARALLEL)
-def _run_parallel(workers, counter, positions, velocities, gains, tune, switch, term_kind,
-                  term_par, term_vec, points, units, arrive, centers, radii, check_kind, check_par,
-                  metric_kind, metric_par, fpar, ipar, out_values, out_ints):
-    """``workers`` threads take candidates one at a time from ``counter`` (dynamic balance)."""
-    batch = positions.shape[0]
-    for w in prange(workers):
-        while True:
-            b = _fetch_add(counter, 0, 1)
-            if b >= batch:
-                break
-            _simulate_one(b, positions, velocities, gains, tune, switch, term_kind, term_par,
-                          term_vec, points, units, arrive, centers, radii, check_kind, check_par,
-                          metric_kind, metric_par, fpar, ipar, out_values, out_ints)
-
+from ..kernels.jit import numba
+from ..kernels.npmath import power_loop
+from . import generate
+from .compose import compose, gains_table, initial_states, layout_of, tune_table
 
 _PARALLEL_LOCK = threading.Lock()  # numba's workqueue layer must not be entered twice at once
 
@@ -67,6 +25,43 @@ _PARALLEL_LOCK = threading.Lock()  # numba's workqueue layer must not be entered
 def max_threads() -> int:
     """The most threads the fast path may use: ``NUMBA_NUM_THREADS`` (default: all cores)."""
     return int(numba.config.NUMBA_NUM_THREADS) if numba is not None else 1
+
+
+def loop_for(model: Model):
+    """The generated loop module of ``model``'s composition, and its slots.
+
+    Raises
+    ------
+    ValueError
+        A component has no kernel (the message names it).
+    """
+    slots, problems = compose(model)
+    if problems:
+        raise ValueError("the fast engine cannot run this model: " + "; ".join(problems)
+                         + " (use engine='numpy')")
+    return generate.loop_module(slots, model.order, layout_of(model).dim), slots
+
+
+def arguments(model: Model, slots, params: CandidateParams) -> tuple:
+    """The generated drivers' arguments for ``params`` (outputs excluded)."""
+    positions, velocities = initial_states(model, params.batch)
+    fpar = np.zeros(generate.N_F)
+    ipar = np.zeros(generate.N_I, dtype=np.int64)
+    fpar[generate.F_DT] = float(model.dt)
+    ipar[generate.I_STEPS] = int(model.steps)
+    cap = getattr(model, "settling_cap", None)
+    ipar[generate.I_HAS_CAP] = int(cap is not None)
+    fpar[generate.F_CAP] = 0.0 if cap is None else float(cap)
+    ipar[generate.I_POW_LOOP] = power_loop()
+    tunes = [tune_table(slot, params) for slot in slots]
+    counts = [[len(s.packed.data) for s in slots], [t.shape[1] for t in tunes],
+              [s.packed.state for s in slots], [s.packed.scratch for s in slots]]
+    offs = np.zeros((4, len(slots) + 1), dtype=np.int64)
+    offs[:, 1:] = np.cumsum(np.array(counts, dtype=np.int64).reshape(4, len(slots)), axis=1)
+    data = np.ascontiguousarray(np.concatenate([s.packed.data for s in slots]), dtype=np.float64)
+    tune = np.ascontiguousarray(np.concatenate(tunes, axis=1), dtype=np.float64)
+    return (positions, velocities, gains_table(model, slots, params), fpar, ipar, offs, data,
+            tune)
 
 
 def run(model: Model, params: CandidateParams, threads: int | None = None) -> Outcome:
@@ -89,35 +84,45 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
         A component has no kernel (the message names it), or ``threads`` is
         out of range.
     """
-    from . import unsupported    # the package's, which knows whether numba is there
-
-    problems = unsupported(model)
-    if problems:
-        raise ValueError("the fast engine cannot run this model: " + "; ".join(problems)
-                         + " (use engine='numpy')")
+    if numba is None:
+        raise ValueError("the fast engine cannot run this model: numba is not installed "
+                         "(use engine='numpy')")
     limit = max_threads()
     threads = limit if threads is None else int(threads)
     if not 1 <= threads <= limit:
         raise ValueError(f"threads must be between 1 and {limit} (NUMBA_NUM_THREADS), "
                          f"got {threads}")
-    packed = pack(model, params)
-    batch = packed[0].shape[0]
+    module, slots = loop_for(model)
+    args = arguments(model, slots, params)
+    batch = params.batch
     out_values = np.empty((batch, 2 + len(model.metrics)))
     out_ints = np.zeros((batch, 3), dtype=np.int64)
-    _drive(packed, min(threads, batch), out_values, out_ints)
+    workers = min(threads, batch)
+    driver = module.run_serial if workers <= 1 else module.run_parallel
+    if not driver.signatures:   # a first call compiles or loads: one process at a time
+        with generate.locked(module.LOCK):
+            _drive(module, _no_steps(args), workers, out_values, out_ints)
+    _drive(module, args, workers, out_values, out_ints)
     return _outcome(model, out_values, out_ints)
 
 
-def _drive(packed: tuple, workers: int, out_values: np.ndarray, out_ints: np.ndarray) -> None:
+def _no_steps(args: tuple) -> tuple:
+    """The drivers' arguments with a horizon of zero steps (compiles without simulating)."""
+    ipar = args[4].copy()
+    ipar[generate.I_STEPS] = 0
+    return (*args[:4], ipar, *args[5:])
+
+
+def _drive(module, args: tuple, workers: int, out_values, out_ints) -> None:
     """The serial driver for one worker, else the parallel one on ``workers`` threads."""
     if workers <= 1:
-        _run_serial(*packed, out_values, out_ints)
+        module.run_serial(*args, out_values, out_ints)
         return
     with _PARALLEL_LOCK:
         previous = numba.get_num_threads()
         numba.set_num_threads(workers)
         try:
-            _run_parallel(workers, np.zeros(1, dtype=np.int64), *packed, out_values, out_ints)
+            module.run_parallel(workers, np.zeros(1, dtype=np.int64), *args, out_values, out_ints)
         finally:
             numba.set_num_threads(previous)
 
@@ -127,15 +132,17 @@ def _outcome(model: Model, out_values: np.ndarray, out_ints: np.ndarray) -> Outc
     n_metrics = len(model.metrics)
     names = [m.result_name for m in model.all_metrics]
     metrics = {name: out_values[:, k].copy() for k, name in enumerate(names)}
-    failure = [None if k < 0 else model.checks[k].reason for k in out_ints[:, O_REASON].tolist()]
-    return Outcome(metrics=metrics, settled=out_ints[:, O_SETTLED].astype(bool), failure=failure,
-                   steps=out_ints[:, O_STEPS].copy(), partial=out_values[:, 1 + n_metrics].copy(),
-                   traces=None)
+    failure = [None if k < 0 else model.checks[k].reason
+               for k in out_ints[:, generate.O_REASON].tolist()]
+    return Outcome(metrics=metrics, settled=out_ints[:, generate.O_SETTLED].astype(bool),
+                   failure=failure, steps=out_ints[:, generate.O_STEPS].copy(),
+                   partial=out_values[:, 1 + n_metrics].copy(), traces=None)
 
 
-def warmup() -> float:
-    """Compile (or load from numba's cache) both drivers and find numpy's power loop.
+def warmup(model: Model | None = None, threads: int | None = None) -> float:
+    """Find numpy's power loop and compile (or load from the cache) ``model``'s drivers.
 
+    Without a model only the power loop is found (loops are per composition).
     Returns the seconds taken. Optional: the first :func:`run` does the same.
     """
     import time
@@ -144,14 +151,38 @@ def warmup() -> float:
         return 0.0
     start = time.perf_counter()
     power_loop()
-    empty_f1, empty_i1 = np.zeros(0), np.zeros(0, dtype=np.int64)
-    # two candidates, one agent, no terms, obstacles, checks or metrics, zero steps
-    args = (np.zeros((2, 1, 2)), np.zeros((2, 1, 2)), np.zeros((2, 0, 1)), np.zeros((2, 0)),
-            np.zeros(2), empty_i1, np.zeros((0, 2)), np.zeros((0, 1, 2)), np.zeros((2, 2)),
-            np.zeros((1, 2)), np.zeros(2), np.zeros((0, 2)), empty_f1, empty_i1, empty_f1,
-            empty_i1, empty_f1, np.zeros(N_F), np.zeros(N_I, dtype=np.int64))
-    out_values, out_ints = np.empty((2, 2)), np.zeros((2, 3), dtype=np.int64)
-    _run_serial(*args, out_values, out_ints)
-    with _PARALLEL_LOCK:
-        _run_parallel(1, np.zeros(1, dtype=np.int64), *args, out_values, out_ints)
+    if model is not None:
+        model = _one_start(model)
+        module, slots = loop_for(model)
+        params = _probe_params(model, slots)
+        args = arguments(model, slots, params)
+        out_values = np.empty((2, 2 + len(model.metrics)))
+        out_ints = np.zeros((2, 3), dtype=np.int64)
+        args = _no_steps(args)
+        with generate.locked(module.LOCK):
+            module.run_serial(*args, out_values, out_ints)
+            workers = min(max_threads() if threads is None else threads, 2)
+            if workers > 1:
+                _drive(module, args, workers, out_values, out_ints)
     return time.perf_counter() - start
+
+
+def _one_start(model: Model) -> Model:
+    """``model`` with one initial state for every candidate (the first, if it has several)."""
+    import dataclasses
+
+    positions = np.asarray(model.initial_positions)
+    velocities = np.asarray(model.initial_velocities)
+    return dataclasses.replace(model, initial_positions=positions.reshape(-1, *positions.shape[-2:])[0],
+                               initial_velocities=velocities.reshape(-1, *velocities.shape[-2:])[0])
+
+
+def _probe_params(model: Model, slots) -> CandidateParams:
+    """Two candidates with every gain zero (enough to compile the drivers' signatures)."""
+    n_modes = len(model.schedule.modes)
+    gains = {s.label.split(".", 1)[1]: {s.gain: np.zeros((2, n_modes))}
+             for s in slots if s.role == "term"}
+    params = CandidateParams(components={}, gains=gains)
+    if not gains:
+        params.components["probe"] = {"x": np.zeros(2)}
+    return params

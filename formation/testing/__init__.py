@@ -97,12 +97,23 @@ Per group:
     same seed evaluates the same designs in the same order
     (:mod:`formation.testing.optimisers`).
 
+Kernels
+-------
+A component that declares compiled kernels (:mod:`formation.kernels`) is
+also held to them: :func:`check_kernels` (an instance),
+:func:`check_plugin_kernels` (a class and its sample parameters) and
+:func:`check_registered_kernels` call each kernel as the compiled step loop
+does, on random, crowded and synthetic-run contexts in 2-D and 3-D with 0-2
+obstacles and seeds :data:`KERNEL_SEEDS`, and compare it with the numpy
+method it mirrors, bit for bit by default or within ``rtol`` (a third
+party: ``rtol=THIRD_PARTY_RTOL``, 1e-12); see :mod:`formation.testing.kernels`.
+
 Contexts
 --------
 Contexts are :class:`~formation.interfaces.StepContext` objects built directly
 (as the engine builds them), with batch B = 3, agents A = 4, dimension D = 2
 and 3 (a class that supports only some sets ``conformance_dims = (2,)``),
-and O = 0, 1 and 2 built-in circles that no agent touches; leader state,
+and O = 0, 1 and 2 circles (the kit's own test double) that no agent touches; leader state,
 obstacle passage and mode differ per candidate. As in the engine, a term
 sees ``ctx.mode`` but not yet ``ctx.acceleration`` / ``ctx.saturated``
 (``None``); a schedule sees neither; checks and metrics see all three.
@@ -134,6 +145,11 @@ from __future__ import annotations
 
 from .config import AGENTS, BATCH, DIMS, DT, INTERFACES, OBSTACLE_COUNTS, OPTIMISERS, RUN_STEPS
 from .contexts import make_context, make_run
+from .contexts import make_crowded_context
+from .filters import FILTERS, check_filter, check_filters  # the filters group
+from .kernels import (KERNEL_GROUPS, KERNEL_SEEDS, THIRD_PARTY_RTOL, KernelReport,
+                      check_kernels, check_plugin_kernels, check_registered_kernels,
+                      registered_kernel_plugins)
 from .optimisers import BUDGET
 from .report import ConformanceReport
 from .suite import check_optimiser, check_plugin, check_registered, registered_plugins
@@ -141,3 +157,7 @@ from .suite import check_optimiser, check_plugin, check_registered, registered_p
 __all__ = ["check_plugin", "check_optimiser", "check_registered", "registered_plugins",
            "make_context", "make_run", "ConformanceReport", "INTERFACES", "OPTIMISERS", "BATCH",
            "AGENTS", "DIMS", "DT", "OBSTACLE_COUNTS", "RUN_STEPS", "BUDGET"]
+__all__ += ["check_kernels", "check_plugin_kernels", "check_registered_kernels",
+            "registered_kernel_plugins", "KernelReport", "KERNEL_GROUPS", "KERNEL_SEEDS",
+            "THIRD_PARTY_RTOL", "make_crowded_context"]
+__all__ += ["check_filter", "check_filters", "FILTERS"]

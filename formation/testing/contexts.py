@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..interfaces import StepContext
+from ..interfaces import Obstacle, StepContext
+from ..params import REQUIRED, Param
 from .arrays import copy
 from .config import AGENTS, BATCH, CTX_CACHED, CTX_FIELDS, CTX_LATE, DT, RUN_STEPS
 
@@ -22,8 +23,8 @@ def make_context(rng: np.random.Generator | int | None = None, *, batch: int = B
     """A random, valid :class:`~formation.interfaces.StepContext` as the engine would build it.
 
     Agents sit on a jittered ring (at least about 2 m apart) round a leader
-    whose state differs per candidate; ``obstacles`` built-in circles lie
-    clear of every agent.
+    whose state differs per candidate; ``obstacles`` circles (the kit's own
+    :class:`TestCircle`) lie clear of every agent.
 
     Parameters
     ----------
@@ -143,11 +144,39 @@ def ring(rng, batch, agents, dim):
     return offsets
 
 
-def circle(center, radius):
-    """A built-in ``circle`` obstacle."""
-    from formation.plugins.obstacles import Circle
+class TestCircle(Obstacle):
+    """The kit's own circle obstacle (a vertical cylinder in 3-D), a test double.
 
-    return Circle(center=[float(c) for c in center], radius=float(radius))
+    The conformance kit imports no built-in plug-in (docs/architecture.md,
+    "Layers"): the contexts it builds measure obstacles with this double,
+    whose arithmetic is the same, operation by operation, as the built-in
+    ``circle`` kind's.
+    """
+
+    __test__ = False  # not a pytest test class
+    name = "conformance-test-circle"
+    params = (
+        Param("center", "m", "centre (x, y)", REQUIRED, kind="vector"),
+        Param("radius", "m", "radius of the surface", REQUIRED, lower=0.0),
+    )
+
+    def validate(self):
+        self._center = np.asarray(self.center[:2], dtype=np.float64)
+
+    def measure(self, positions):
+        offset = positions[..., :2] - self._center
+        distance = np.sqrt(np.sum(offset**2, axis=-1))
+        direction = np.divide(offset, distance[..., None], out=np.zeros_like(offset),
+                              where=distance[..., None] > 0.0)
+        if positions.shape[-1] > 2:
+            pad = np.zeros(positions.shape[:-1] + (positions.shape[-1] - 2,))
+            direction = np.concatenate([direction, pad], axis=-1)
+        return distance, direction
+
+
+def circle(center, radius):
+    """A circle obstacle (:class:`TestCircle`)."""
+    return TestCircle(center=[float(c) for c in center], radius=float(radius))
 
 
 def clear_circles(rng, positions, leader_r, count):
@@ -215,3 +244,47 @@ def slice_ctx(snapshot: dict, b: int) -> StepContext:
             value = value[b:b + 1].copy()
         sliced[key] = value
     return clone_ctx(sliced)
+
+
+# -- contexts that cross thresholds (the kernel checks) ---------------------------------
+
+def make_crowded_context(rng: np.random.Generator | int | None = None, *, batch: int = BATCH,
+                         agents: int = AGENTS, dim: int = 2, obstacles: int = 1,
+                         stage: str = "observe", modes: int = 2, step: int = 0, dt: float = DT,
+                         nonfinite: bool = False) -> StepContext:
+    """A random context in which checks' thresholds are crossed, as :func:`make_context` otherwise.
+
+    Each candidate's ring is shrunk by its own factor (0.2 to 1.2: some agent
+    pairs nearer than 2 m), and each circle is placed beside a random agent,
+    its surface -1 to 3 m from it (through it, touching, or just clear), so
+    that clearances straddle the usual thresholds. With ``nonfinite`` the
+    last candidate's first agent has a ``nan`` position and its second an
+    ``inf`` velocity (a diverged run, measured as the engine measures it).
+    """
+    if stage not in STAGES:
+        raise ValueError(f"stage must be observe, control or schedule, got {stage!r}")
+    rng = np.random.default_rng(rng)
+    leader_r = rng.uniform(-20.0, 20.0, (batch, dim))
+    leader_v = rng.uniform(-5.0, 5.0, (batch, dim))
+    shrink = rng.uniform(0.2, 1.2, batch)[:, None, None]
+    positions = leader_r[:, None, :] + ring(rng, batch, agents, dim) * shrink
+    velocities = leader_v[:, None, :] + rng.normal(0.0, 1.0, (batch, agents, dim))
+    circles = []
+    for _ in range(obstacles):
+        b, i = rng.integers(batch), rng.integers(agents)
+        radius, gap = rng.uniform(2.0, 8.0), rng.uniform(-1.0, 3.0)
+        angle = rng.uniform(0.0, 2.0 * np.pi)
+        center = positions[b, i, :2] - (radius + gap) * np.array([np.cos(angle), np.sin(angle)])
+        circles.append(circle(center, radius))
+    if nonfinite:
+        positions[-1, 0, 0] = np.nan
+        velocities[-1, min(1, agents - 1), -1] = np.inf
+    with np.errstate(invalid="ignore"):
+        ctx = context(step, step * dt, positions, velocities, leader_r, leader_v, circles,
+                      passed=rng.random(batch) < 0.5)
+    if stage in ("observe", "control"):
+        ctx.mode = rng.integers(0, modes, batch).astype(np.int64)
+    if stage == "observe":
+        ctx.acceleration = rng.normal(0.0, 1.5, (batch, agents, dim))
+        ctx.saturated = rng.random((batch, agents)) < 0.3
+    return ctx

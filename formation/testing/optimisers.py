@@ -16,7 +16,7 @@ On each run it checks that every ``evaluate`` batch is ``(B, n)`` or ``(n,)``,
 finite and within the bounds; that no more than the budget is evaluated and
 the whole budget is spent (the driver restarts a method that stops early);
 that ``evaluate`` is not called again and again once it has raised
-:class:`~formation.problem.BudgetExhausted`; that ``search`` returns ``None``
+:class:`~formation.optimiser.BudgetExhausted`; that ``search`` returns ``None``
 or an ``(n,)`` array; and that a second run with the same seed evaluates the
 same designs in the same order, bit for bit.
 """
@@ -193,7 +193,7 @@ class OptimiserChecks(Checker):
 
     def search_alone(self, problem: CheckedProblem):
         """``search`` called directly on the problem, as one start of the driver sees it."""
-        from ..problem import BudgetExhausted
+        from ..optimiser import BudgetExhausted
 
         optimiser = self.cls(**self.kwargs)
         rng = np.random.default_rng(self.seed)

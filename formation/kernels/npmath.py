@@ -1,13 +1,13 @@
-"""numpy's arithmetic where the kernels must match it bit for bit.
+"""numpy's arithmetic for kernels that must match a numpy method bit for bit (public).
 
-* ``np.minimum`` / ``np.maximum`` (nan-propagating): :func:`_nan_min`, :func:`_nan_max`.
+* ``np.minimum`` / ``np.maximum`` (nan-propagating): :func:`nan_min`, :func:`nan_max`.
 * ``np.add.reduce`` of a contiguous run: numpy's pairwise summation
-  (:func:`_sum`: :func:`_block_sum` inline, :func:`_pairwise_sum` beyond 128 values).
+  (:func:`pairwise_sum`: :func:`block_sum` inline, :func:`pairwise_sum_run` beyond 128 values).
 * ``array ** p``: numpy runs its own inner loop of ``np.power`` (on AVX-512
   machines a SIMD pow that differs from the C library's in the last bit for a
   few percent of arguments). Over a long run one such bit grows into a
   visibly different trajectory, so the obstacle term calls numpy's very loop
-  (:func:`_call_ufunc_loop`). Its address is read from the ufunc object
+  (:func:`array_power`). Its address is read from the ufunc object
   (``PyUFuncObject.functions``), and it is used only after it has reproduced
   ``np.power`` bit for bit on a test set (:func:`power_loop`); otherwise the
   kernels fall back to the C library's ``pow``.
@@ -17,11 +17,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import INLINE, STEP, intrinsic, kernel, types
+from .jit import INLINE, STEP, compiled, intrinsic, types
 
 
 @intrinsic
-def _call_ufunc_loop(typingctx, address, call):
+def call_ufunc_loop(typingctx, address, call):
     """Call the numpy inner loop at ``address`` with ``call`` = (args[3], dimensions[1], steps[3]).
 
     A numpy ufunc loop is ``void (char **args, npy_intp const *dimensions,
@@ -49,24 +49,24 @@ def _call_ufunc_loop(typingctx, address, call):
     return sig, codegen
 
 
-@kernel(STEP)
-def _nan_min(a, b):
+@compiled(STEP)
+def nan_min(a, b):
     """``np.minimum``: nan if either is nan."""
     if a != a or b != b:
         return np.nan
     return a if a <= b else b
 
 
-@kernel(STEP)
-def _nan_max(a, b):
+@compiled(STEP)
+def nan_max(a, b):
     """``np.maximum``: nan if either is nan."""
     if a != a or b != b:
         return np.nan
     return a if a >= b else b
 
 
-@kernel(INLINE)
-def _block_sum(a, start, n):
+@compiled(INLINE)
+def block_sum(a, start, n):
     """numpy's pairwise_sum for a block of ``n <= 128`` values (8 accumulators)."""
     if n < 8:
         res = 0.0
@@ -95,8 +95,8 @@ def _block_sum(a, start, n):
     return res
 
 
-@kernel(STEP)
-def _pairwise_sum(a, start, n, stack, left):
+@compiled({**STEP, "cache": True})
+def pairwise_sum_run(a, start, n, stack, left):
     """numpy's pairwise summation of ``a[start:start + n]`` (``np.add.reduce`` of a contiguous run).
 
     Above 128 values numpy splits the run in two halves (the first a multiple
@@ -105,7 +105,7 @@ def _pairwise_sum(a, start, n, stack, left):
     since numba's disk cache does not handle recursive functions.
     """
     if n <= 128:
-        return _block_sum(a, start, n)
+        return block_sum(a, start, n)
     right_start = stack[0]
     right_n = stack[1]
     stage = stack[2]                           # 0: computing the left half, 1: the right half
@@ -120,7 +120,7 @@ def _pairwise_sum(a, start, n, stack, left):
             stage[top] = 0
             top += 1
             cur_n = half
-        value = _block_sum(a, cur_start, cur_n)
+        value = block_sum(a, cur_start, cur_n)
         while top > 0 and stage[top - 1] == 1:  # both halves known: combine and go up
             top -= 1
             value = left[top] + value
@@ -131,12 +131,42 @@ def _pairwise_sum(a, start, n, stack, left):
         cur_start, cur_n = right_start[top - 1], right_n[top - 1]
 
 
-@kernel(INLINE)
-def _sum(a, n, stack, left):
-    """``np.add.reduce(a[:n])``: a block of up to 128 values inline, a longer run out of line."""
+@compiled(INLINE)
+def pairwise_sum(a, start, n, sum_workspace):
+    """``np.add.reduce(a[start:start + n])`` bit for bit: numpy's pairwise summation.
+
+    A block of up to 128 values inline, a longer run out of line;
+    ``sum_workspace`` is the context's (``reads=("sum_workspace", ...)``).
+    """
     if n <= 128:
-        return _block_sum(a, 0, n)
-    return _pairwise_sum(a, 0, n, stack, left)
+        return block_sum(a, start, n)
+    stack, left = sum_workspace
+    return pairwise_sum_run(a, start, n, stack, left)
+
+
+@compiled(INLINE)
+def array_power(power_workspace, values, n, exponent):
+    """``values[:n] = values[:n] ** exponent`` in place, bit for bit as numpy's ``array ** p``.
+
+    Runs numpy's own inner loop of ``np.power`` (see the module docstring)
+    when it was found and verified, else the C library's pow;
+    ``power_workspace`` is the context's (``reads=("power_workspace", ...)``),
+    sized for ``n <= A * max(O, A)``.
+    """
+    loop, work, call = power_workspace
+    if loop == 0:
+        for k in range(n):
+            values[k] = values[k] ** exponent
+        return
+    for k in range(n):
+        work[k] = values[k]
+    work[n] = exponent
+    call[1] = call[0] + 8 * n
+    call[2] = call[1] + 8
+    call[3] = n
+    call_ufunc_loop(loop, call)
+    for k in range(n):
+        values[k] = work[n + 1 + k]
 
 
 # -- numpy's power loop ---------------------------------------------------------

@@ -1,0 +1,81 @@
+"""What every generated loop imports: compile options, the atomic counter, small helpers.
+
+Editing this module changes every generated loop's file name (it is part of
+their digest), so nothing stale is loaded.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..kernels.jit import DRIVER, INLINE, ONE_RUN, PARALLEL, STEP, cgutils, compiled, intrinsic
+from ..kernels.jit import njit, prange, types
+
+__all__ = ["DRIVER_CACHED", "PARALLEL_CACHED", "INLINE", "ONE_RUN", "STEP", "compiled",
+           "PHASE", "SMALL_PHASE", "ONE_RUN_INLINE", "fetch_add", "advance", "advance_rows", "power_workspace", "prange", "njit"]
+
+#: a phase of a step (context, control, propagation, observation): compiled on its own,
+#: with every kernel it calls inlined (numba's inlining pass grows faster than linearly
+#: with the size of the function it inlines into)
+PHASE = {**STEP, "inline": "never"}
+#: one candidate's run (allocates its buffers), inlined into the drivers: numba optimises
+#: each function again with everything it calls linked in, so a level less is a pass less
+ONE_RUN_INLINE = {**ONE_RUN, "inline": "always"}
+#: a phase of a few kernel calls: inlined into the step loop
+SMALL_PHASE = {**STEP, "inline": "always"}
+#: the drivers (and everything they call) go to numba's disk cache
+DRIVER_CACHED = {**DRIVER, "cache": True}
+PARALLEL_CACHED = {**PARALLEL, "cache": True}
+
+
+@intrinsic
+def fetch_add(typingctx, array, index, value):
+    """Atomically ``old = array[index]; array[index] += value; return old`` (int64)."""
+    sig = types.int64(array, types.intp, types.int64)
+
+    def codegen(context, builder, signature, args):
+        array_type = signature.args[0]
+        view = context.make_array(array_type)(context, builder, args[0])
+        pointer = cgutils.get_item_pointer(context, builder, array_type, view, [args[1]])
+        return builder.atomic_rmw("add", pointer, args[2], "seq_cst")
+
+    return sig, codegen
+
+
+@compiled(INLINE)
+def advance(state, sat, leader, commands):
+    """Step k+1 becomes step k: ``state`` rows 3-4 (and 5 if ``commands``) over rows 0-1 (2),
+    ``sat`` row 1 over row 0 (if ``commands``), ``leader`` rows 2-3 over rows 0-1."""
+    for i in range(state.shape[1]):
+        for d in range(state.shape[2]):
+            state[0, i, d] = state[3, i, d]
+            state[1, i, d] = state[4, i, d]
+            if commands:
+                state[2, i, d] = state[5, i, d]
+        if commands:
+            sat[0, i] = sat[1, i]
+    for d in range(leader.shape[1]):
+        leader[0, d] = leader[2, d]
+        leader[1, d] = leader[3, d]
+
+
+@compiled(INLINE)
+def advance_rows(record):
+    """Row 1 of ``record`` (2, R, A) over row 0: the next step's record becomes the step's."""
+    for j in range(record.shape[1]):
+        for i in range(record.shape[2]):
+            record[0, j, i] = record[1, j, i]
+
+
+@compiled(ONE_RUN)
+def power_workspace(loop, n):
+    """``(loop, work, call)`` for :func:`formation.kernels.npmath.array_power` of up to ``n``
+    values: bases [0, n), the exponent [n], results [n + 1, 2 n + 1); the call's
+    (args[3], dimensions[1], steps[3]) as numpy's ufunc loop takes them."""
+    work = np.zeros(2 * n + 1)
+    call = np.zeros(7, dtype=np.int64)
+    call[0] = work.ctypes.data
+    call[4] = 8
+    call[5] = 0                            # a scalar exponent, as ``array ** power``
+    call[6] = 8
+    return loop, work, call

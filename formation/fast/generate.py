@@ -1,0 +1,542 @@
+"""The step loop of one composition, generated as Python source and compiled by numba.
+
+:func:`loop_module` writes the source of a composition's loop (only the
+components it uses, each kernel called directly: no kind switches, no
+function pointers) to a content-addressed file in the user's cache
+directory and imports it. The file name covers the composition, the
+source of every module whose code is compiled in (the plug-ins' kernel
+modules and every Python file beside them, :mod:`formation.kernels`' helpers,
+this generator), and numba's, numpy's and Python's versions; numba's disk cache then keys the compiled
+code on that file. A file lock serialises the first compile of a file
+across processes: the second process loads what the first compiled.
+
+The generated module defines ``run_serial`` and ``run_parallel`` (the
+drivers, see :mod:`formation.fast.drivers`) over ``simulate_one``, one
+candidate from its first step to its stop, as the numpy engine runs it.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import os
+import re
+import sys
+from contextlib import contextmanager
+from pathlib import Path
+
+from .compose import Slot
+
+#: slots of the scalar arrays passed to every generated loop
+F_DT, F_CAP = 0, 1
+N_F = 2
+I_STEPS, I_HAS_CAP, I_POW_LOOP = 0, 1, 2
+N_I = 3
+O_SETTLED, O_REASON, O_STEPS = 0, 1, 2
+
+#: modules compiled into every loop besides the plug-ins' kernel modules
+_SUPPORT = ("formation.kernels.npmath", "formation.kernels.jit", "formation.fast.atomics")
+
+
+def cache_dir() -> Path:
+    """``FORMATION_CACHE_DIR``, else ``$XDG_CACHE_HOME/formation`` (``~/.cache/formation``)."""
+    explicit = os.environ.get("FORMATION_CACHE_DIR")
+    if explicit:
+        return Path(explicit)
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "formation"
+
+
+# -- the source ---------------------------------------------------------------------
+
+class _Names:
+    """Variable names of the generated code, per phase."""
+
+    CONTROL = {"t": "t", "dt": "dt", "positions": "r", "velocities": "v",
+               "leader_position": "rl", "leader_velocity": "vl", "obstacle_distance": "od",
+               "obstacle_direction": "odir", "obstacle_radius": "radii",
+               "leader_obstacle_distance": "lod", "leader_passed": "lp",
+               "power_workspace": "pw", "sum_workspace": "sw"}
+    OBSERVE = {**CONTROL, "mode": "mode", "acceleration": "a", "saturated": "sat0",
+               "closest_pair_distance": "closest", "min_clearance": "clearance",
+               "filter_active": "flt0[0]", "filter_change": "flt0[1]",
+               "filter_infeasibility": "flt0[2]", "barrier": "flt0[3, 0]"}
+
+
+def _reads(slot: Slot, k: int, reads, names: dict) -> str:
+    own = {"state": f"S{k}", "scratch": f"W{k}"}
+    return "".join(", " + own.get(r, names.get(r, r)) for r in reads)
+
+
+def _imports(slots: list[Slot]) -> tuple[list[str], dict]:
+    """Import lines of every kernel, and (slot index, role) -> local name."""
+    lines, local = [], {}
+    for k, slot in enumerate(slots):
+        for role, path in sorted(slot.kernels.paths().items()):
+            module, function = path.split(":")
+            name = f"k{k}_{role}"
+            lines.append(f"from {module} import {function} as {name}")
+            local[k, role] = name
+    return lines, local
+
+
+#: what every phase receives of the slots: their numbers, this candidate's tunables, state
+#: and scratch, each concatenated over the slots, and the offsets of slot k's part in
+#: ``offs[:, k:k + 2]`` (rows: data, tunables, state, scratch). Four flat arrays keep the
+#: compiled code small (tuples of many arrays are slow to compile) and calls under
+#: CPython's 30 arguments (beyond, a call passes ``*args``, which numba cannot inline).
+_SLOT_ARGS = ", data, tune, state_all, scratch_all, offs"
+
+
+def _params(used) -> str:
+    return _SLOT_ARGS
+
+
+def _unpack(used) -> list[str]:
+    """A phase's first lines: its slots' views of the four arrays, by name."""
+    lines = []
+    for k in used:
+        for row, (name, whole) in enumerate((("D", "data"), ("T", "tune"), ("S", "state_all"),
+                                             ("W", "scratch_all"))):
+            lines.append(f"    {name}{k} = {whole}[offs[{row}, {k}]:offs[{row}, {k + 1}]]")
+    return lines
+
+
+_VIEW = re.compile(r"^    ([DTSW]\d+) = \w+\[offs\[")
+
+
+def _drop_unused_views(text: str) -> str:
+    """Each function's slot views that nothing in the function reads (less to compile)."""
+    blocks = re.split(r"(?m)^(?=@compiled)", text)
+    kept = []
+    for block in blocks:
+        lines = block.split("\n")
+        views = {m.group(1): n for n, line in enumerate(lines) if (m := _VIEW.match(line))}
+        rest = "\n".join(line for n, line in enumerate(lines) if n not in views.values())
+        unused = {n for name, n in views.items() if not re.search(rf"\b{name}\b", rest)}
+        kept.append("\n".join(line for n, line in enumerate(lines) if n not in unused))
+    return "".join(kept)
+
+
+def _pass(phase) -> str:
+    return _SLOT_ARGS
+
+
+def _used(slots, *roles) -> list[int]:
+    return [k for k, s in enumerate(slots) if s.role in roles]
+
+
+#: the slots each phase of the loop uses
+PHASES = {"context": ("leader", "obstacle"), "select": ("schedule",),
+          "control": ("term", "filter", "limits"), "propagate": ("dynamics", "limits"),
+          "observe": ("check", "settling", "metric")}
+
+
+def _context(slots, local, dim) -> list[str]:
+    leader = next(k for k, s in enumerate(slots) if s.role == "leader")
+    z = "r[i, 2]" if dim == 3 else "0.0"
+    zl = "rl[2]" if dim == 3 else "0.0"
+    out = ["@compiled(PHASE)",
+           f"def _context(t, r, rl, vl, od, odir, radii, passed, pw, sw{_params(0)}):",
+           *_unpack(_used(slots, *PHASES["context"])),
+           "    n_agents = r.shape[0]",
+           f"    {local[leader, 'state']}(D{leader}, t, rl, vl)",
+           "    lod = np.inf", "    allp = True", "    clearance = np.inf"]
+    obstacles = [k for k, s in enumerate(slots) if s.role == "obstacle"]
+    for o, k in enumerate(obstacles):
+        measure = local[k, "measure"]
+        out += ["    for i in range(n_agents):",
+                f"        dist, dx, dy, dz = {measure}(D{k}, T{k}, t, r[i, 0], r[i, 1], {z})",
+                f"        od[{o}, i] = dist",
+                f"        odir[{o}, i, 0] = dx",
+                f"        odir[{o}, i, 1] = dy"]
+        if dim == 3:
+            out.append(f"        odir[{o}, i, 2] = dz")
+        out += [f"        clearance = nan_min(clearance, dist - radii[{o}])",
+                f"    dist, dx, dy, dz = {measure}(D{k}, T{k}, t, rl[0], rl[1], {zl})",
+                "    lod = nan_min(lod, dist)",
+                f"    if not passed[{o}]:",
+                "        dot = 0.0",
+                "        dot += dx * vl[0]",
+                "        dot += dy * vl[1]"]
+        if dim == 3:
+            out.append("        dot += dz * vl[2]")
+        out += [f"        passed[{o}] = dot > 0.0",
+                f"    allp = allp and passed[{o}]"]
+    out += ["    smallest = np.inf      # sqrt is monotonic: the least square gives the least distance",
+            "    for i in range(n_agents):",
+            "        for j in range(i + 1, n_agents):",
+            "            s = 0.0",
+            "            for d in range(r.shape[1]):",
+            "                x = r[i, d] - r[j, d]",
+            "                s += x * x",
+            "            smallest = nan_min(smallest, s)",
+            "    return lod, allp, math.sqrt(smallest), clearance", ""]
+    return out
+
+
+def _control(slots, local, dim) -> list[str]:
+    names = _Names.CONTROL
+    terms = [k for k, s in enumerate(slots) if s.role == "term"]
+    limits = next(k for k, s in enumerate(slots) if s.role == "limits")
+    schedule = next(k for k, s in enumerate(slots) if s.role == "schedule")
+    out = ["@compiled(SMALL_PHASE)",
+           f"def _select(t, dt, r, v, rl, vl, od, odir, radii, lod, lp, pw, sw{_params(0)}):",
+           *_unpack(_used(slots, *PHASES["select"])),
+           f"    return {local[schedule, 'select']}(D{schedule}, T{schedule}"
+           f"{_reads(slots[schedule], schedule, slots[schedule].kernels.reads, names)})", "",
+           "@compiled(PHASE)",
+           f"def _control(mode, t, dt, r, v, rl, vl, od, odir, radii, lod, lp, G, acc, sat, pw, "
+           f"sw{_flt(slots)}{_params(0)}):", *_unpack(_used(slots, *PHASES["control"]))]
+    for k in terms:
+        if (k, "prepare") in local:
+            reads = _reads(slots[k], k, slots[k].kernels.prepare_reads, names)
+            out.append(f"    {local[k, 'prepare']}(D{k}, T{k}{reads})")
+    out += ["    for i in range(r.shape[0]):"]
+    if not terms:
+        out.append("        ax = ay = az = 0.0")
+    for n, k in enumerate(terms):
+        reads = _reads(slots[k], k, slots[k].kernels.reads, names)
+        call = f"{local[k, 'accelerate']}(i, G[{n}, mode], D{k}, T{k}{reads})"
+        if n == 0:
+            out.append(f"        ax, ay, az = {call}")
+        else:
+            out += [f"        px, py, pz = {call}",
+                    "        ax = ax + px", "        ay = ay + py"]
+            if dim == 3:
+                out.append("        az = az + pz")
+    az = "az" if dim == 3 else "0.0"
+    filtered = [k for k, s in enumerate(slots) if s.role == "filter"]
+    if filtered:
+        out += _filter_lines(slots, local, filtered[0], limits, dim)
+    out += [f"        ax, ay, az, clipped = {local[limits, 'limit']}(D{limits}, T{limits}, ax, ay, "
+            f"{az})",
+            "        acc[i, 0] = ax", "        acc[i, 1] = ay"]
+    if filtered:
+        out += _change_lines(local, limits, dim)
+    if dim == 3:
+        out.append("        acc[i, 2] = az")
+    out += ["        sat[i] = clipped", ""]
+    return out
+
+
+_FILTER_RECORD = ("filter_active", "filter_change", "filter_infeasibility", "barrier")
+
+
+def _flt(slots) -> str:
+    """The filter's record of a step (4, A) in a phase's parameters, when there is a filter or
+    a component reads the record (without a filter it stays as numpy's engine leaves it:
+    nothing active or changed, a nan barrier)."""
+    return ", flt" if any(s.role == "filter" or set(_FILTER_RECORD) & set(s.kernels.reads)
+                          for s in slots) else ""
+
+
+def _filter_lines(slots, local, k, limits, dim) -> list[str]:
+    """The filter on agent ``i``'s nominal command (the terms' sum)."""
+    reads = _reads(slots[k], k, slots[k].kernels.reads, _Names.CONTROL)
+    nz = "az" if dim == 3 else "0.0"
+    changed = "ax != nx or ay != ny" + (" or az != nz" if dim == 3 else "")
+    return [f"        nx, ny, nz = ax, ay, {nz}",
+            f"        ax, ay, az, infeasible, lowest = {local[k, 'apply']}(i, D{k}, T{k}{reads}, "
+            f"nx, ny, nz)",
+            f"        active = {changed}",
+            "        flt[0, i] = 1.0 if active else 0.0",
+            "        flt[2, i] = infeasible",
+            "        flt[3, 0] = lowest if i == 0 else nan_min(flt[3, 0], lowest)"]
+
+
+def _change_lines(local, limits, dim) -> list[str]:
+    """What the filter changed of what agent ``i`` gets (after the limits), as numpy's norm."""
+    out = ["        change = 0.0",
+           "        if active:",
+           f"            lx, ly, lz, unused = {local[limits, 'limit']}(D{limits}, T{limits}, nx, "
+           f"ny, nz)",
+           "            s = 0.0",
+           "            s += (ax - lx) * (ax - lx)",
+           "            s += (ay - ly) * (ay - ly)"]
+    if dim == 3:
+        out.append("            s += (az - lz) * (az - lz)")
+    return out + ["            change = math.sqrt(s)", "        flt[1, i] = change"]
+
+
+def _propagate(slots, local) -> list[str]:
+    dyn = next(k for k, s in enumerate(slots) if s.role == "dynamics")
+    limits = next(k for k, s in enumerate(slots) if s.role == "limits")
+    return ["@compiled(SMALL_PHASE)",
+            f"def _propagate(dt, r, v, a, rn, vn{_params(0)}):",
+            *_unpack(_used(slots, *PHASES["propagate"])),
+            f"    {local[dyn, 'step']}(D{dyn}, T{dyn}, S{dyn}, dt, r, v, a, rn, vn)",
+            f"    {local[limits, 'limit_speed']}(D{limits}, T{limits}, vn)", ""]
+
+
+def _observe(slots, local) -> list[str]:
+    names = _Names.OBSERVE
+    out = ["@compiled(PHASE)",
+           f"def _observe(t, dt, mode, lp, lod, closest, clearance, r, v, rl, vl, a, sat0, od, "
+           f"odir, radii, pw, sw, fpar, ipar{_flt(slots).replace('flt', 'flt0')}{_params(0)}):",
+           *_unpack(_used(slots, *PHASES["observe"])),
+           "    reason = -1"]
+    checks = [k for k, s in enumerate(slots) if s.role == "check"]
+    for c, k in enumerate(checks):
+        reads = _reads(slots[k], k, slots[k].kernels.reads, names)
+        word = "if" if c == 0 else "elif"
+        out += [f"    {word} {local[k, 'failed']}(D{k}, T{k}{reads}):", f"        reason = {c}"]
+    settling = next(k for k, s in enumerate(slots) if s.role == "settling")
+    reads = _reads(slots[settling], settling, slots[settling].kernels.reads, names)
+    out += [f"    {local[settling, 'update']}(D{settling}, T{settling}{reads})",
+            f"    done = {local[settling, 'done']}(D{settling}, T{settling}, S{settling})",
+            f"    partial = {local[settling, 'partial']}(D{settling}, T{settling}, S{settling})"]
+    for k, slot in enumerate(slots):
+        if slot.role == "metric":
+            reads = _reads(slot, k, slot.kernels.reads, names)
+            out.append(f"    {local[k, 'update']}(D{k}, T{k}{reads})")
+    out += [f"    capped = ipar[{I_HAS_CAP}] == 1 and partial >= fpar[{F_CAP}]",
+            "    return reason, reason >= 0 or done or capped", ""]
+    return out
+
+
+_RUN_HEAD = '''
+@compiled(STEP)
+def _run(gains_b, fpar, ipar, state, sat, leader, od, odir, radii, passed, pw, sw{flt}, data,
+         tune, state_all, scratch_all, offs):
+    """The step loop in the {order} order; returns (observed steps, failed check or -1).
+
+    ``state`` (6, A, D): positions, velocities, commands at step k, then at
+    k+1; ``sat`` (2, A) and ``leader`` (4, D) likewise.
+    """
+    r, v, a, r_nxt, v_nxt = state[0], state[1], state[2], state[3], state[4]
+    rl, vl, rl_nxt, vl_nxt = leader[0], leader[1], leader[2], leader[3]
+    dt = fpar[{F_DT}]
+    t = 0 * dt
+    lod, lp, closest, clearance = _context(t, r, rl, vl, od, odir, radii, passed, pw, sw{context})
+    for step in range(ipar[{I_STEPS}]):
+'''
+
+#: paper order, step k: propagate k -> k+1 with u_k; choose the mode and u_{k+1} at k+1;
+#: observe k; k+1 becomes k
+_RUN_PAPER = '''        _propagate(dt, r, v, a, r_nxt, v_nxt{propagate})
+        t_nxt = (step + 1) * dt
+        lod_nxt, lp_nxt, closest_nxt, clearance_nxt = _context(
+            t_nxt, r_nxt, rl_nxt, vl_nxt, od, odir, radii, passed, pw, sw{context})
+        mode = _select(t_nxt, dt, r_nxt, v_nxt, rl_nxt, vl_nxt, od, odir, radii, lod_nxt,
+                       lp_nxt, pw, sw{select})
+        _control(mode, t_nxt, dt, r_nxt, v_nxt, rl_nxt, vl_nxt, od, odir, radii, lod_nxt,
+                 lp_nxt, gains_b, state[5], sat[1], pw, sw{flt1}{control})
+        reason, stop = _observe(t, dt, mode, lp, lod, closest, clearance, r, v, rl, vl, a,
+                                sat[0], od, odir, radii, pw, sw, fpar, ipar{flt0}{observe})
+        if stop:
+            return step + 1, reason
+        _advance(state, sat, leader, True){advance_flt}
+        lod, lp, closest, clearance = lod_nxt, lp_nxt, closest_nxt, clearance_nxt
+        t = t_nxt
+    return ipar[{I_STEPS}], -1
+'''
+
+#: standard order, step k: (unless k = 0) propagate k-1 -> k with u_{k-1}; choose the mode
+#: and u_k at k; observe k
+_RUN_STANDARD = '''        if step > 0:
+            _propagate(dt, r, v, a, r_nxt, v_nxt{propagate})
+            t = step * dt
+            _advance(state, sat, leader, False)
+            lod, lp, closest, clearance = _context(t, r, rl, vl, od, odir, radii, passed, pw,
+                                                   sw{context})
+        mode = _select(t, dt, r, v, rl, vl, od, odir, radii, lod, lp, pw, sw{select})
+        _control(mode, t, dt, r, v, rl, vl, od, odir, radii, lod, lp, gains_b, state[2],
+                 sat[0], pw, sw{flt0}{control})
+        reason, stop = _observe(t, dt, mode, lp, lod, closest, clearance, r, v, rl, vl, a,
+                                sat[0], od, odir, radii, pw, sw, fpar, ipar{flt0}{observe})
+        if stop:
+            return step + 1, reason
+    return ipar[{I_STEPS}], -1
+'''
+
+
+def _simulate_one(slots, local, dim) -> list[str]:
+    n = len(slots)
+    out = ["@compiled(ONE_RUN_INLINE)",
+           "def simulate_one(b, positions, velocities, gains, fpar, ipar, offs, data, tunes, "
+           "out_values, out_ints):",
+           "    n_agents = positions.shape[1]",
+           f"    n_obs = {sum(s.role == 'obstacle' for s in slots)}",
+           "    tune = tunes[b]",
+           f"    state_all = np.zeros(offs[2, {n}])",
+           f"    scratch_all = np.zeros(offs[3, {n}])",
+           *_unpack(range(n))]
+    for k, slot in enumerate(slots):
+        if (k, "start") in local:
+            out.append(f"    {local[k, 'start']}(D{k}, T{k}, S{k})")
+    out += ["    state = np.zeros((6, n_agents, positions.shape[2]))",
+            "    for i in range(n_agents):",
+            "        for d in range(positions.shape[2]):",
+            "            state[0, i, d] = positions[b, i, d]",
+            "            state[1, i, d] = velocities[b, i, d]",
+            "    sat = np.zeros((2, n_agents), dtype=np.bool_)",
+            "    leader = np.empty((4, positions.shape[2]))",
+            "    od = np.empty((n_obs, n_agents))",
+            "    odir = np.empty((n_obs, n_agents, positions.shape[2]))",
+            "    passed = np.zeros(n_obs, dtype=np.bool_)",
+            "    radii = np.empty(n_obs)"]
+    if _flt(slots):     # the filter's record: active, change, infeasibility, barrier (row 3)
+        out += ["    flt = np.zeros((2, 4, n_agents))", "    flt[0, 3, 0] = np.nan",
+                "    flt[1, 3, 0] = np.nan"]
+    obstacles = [k for k, s in enumerate(slots) if s.role == "obstacle"]
+    for o, k in enumerate(obstacles):
+        out.append(f"    radii[{o}] = {local[k, 'radius']}(D{k}, T{k})")
+    out += [f"    pw = _power_workspace(ipar[{I_POW_LOOP}], n_agents * max(n_obs, n_agents))",
+            "    sw = (np.zeros((3, 64), dtype=np.int64), np.zeros(64))",
+            f"    steps, reason = _run(gains[b], fpar, ipar, state, sat, leader, od, odir, radii, "
+            f"passed, pw, sw{_flt(slots)}{_SLOT_ARGS})"]
+    settling = next(k for k, s in enumerate(slots) if s.role == "settling")
+    metrics = [k for k, s in enumerate(slots) if s.role == "metric"]
+    out += [f"    settled = {local[settling, 'done']}(D{settling}, T{settling}, S{settling}) "
+            f"and reason < 0",
+            f"    out_ints[b, {O_SETTLED}] = 1 if settled else 0",
+            f"    out_ints[b, {O_REASON}] = reason",
+            f"    out_ints[b, {O_STEPS}] = steps",
+            f"    out_values[b, 0] = ({local[settling, 'value']}(D{settling}, T{settling}, "
+            f"S{settling}) if settled else np.nan)"]
+    for m, k in enumerate(metrics):
+        out.append(f"    out_values[b, {1 + m}] = {local[k, 'value']}(D{k}, T{k}, S{k})")
+    out += [f"    out_values[b, {1 + len(metrics)}] = {local[settling, 'partial']}(D{settling}, "
+            f"T{settling}, S{settling})", ""]
+    return out
+
+
+_DRIVERS = '''
+@compiled(DRIVER_CACHED)
+def run_serial(positions, velocities, gains, fpar, ipar, offs, data, tunes, out_values, out_ints):
+    for b in range(positions.shape[0]):
+        simulate_one(b, positions, velocities, gains, fpar, ipar, offs, data, tunes, out_values,
+                     out_ints)
+
+
+@compiled(PARALLEL_CACHED)
+def run_parallel(workers, counter, positions, velocities, gains, fpar, ipar, offs, data, tunes,
+                 out_values, out_ints):
+    """``workers`` threads take candidates one at a time from ``counter`` (dynamic balance)."""
+    batch = positions.shape[0]
+    for w in prange(workers):
+        while True:
+            b = fetch_add(counter, 0, 1)
+            if b >= batch:
+                break
+            simulate_one(b, positions, velocities, gains, fpar, ipar, offs, data, tunes,
+                         out_values, out_ints)
+'''
+
+_HEADER = '''"""Generated by formation.fast.generate for one composition: do not edit.
+
+{description}
+"""
+import math
+
+import numpy as np
+
+from formation.fast.atomics import (DRIVER_CACHED, PHASE, SMALL_PHASE, ONE_RUN_INLINE, PARALLEL_CACHED, STEP,
+                                    advance as _advance, advance_rows as _advance_rows,
+                                    compiled, fetch_add,
+                                    power_workspace as _power_workspace, prange)
+from formation.kernels.npmath import nan_min
+'''
+
+
+def source(slots: list[Slot], order: str, dim: int) -> str:
+    """The generated module's source for ``slots`` in step ``order`` and dimension ``dim``."""
+    imports, local = _imports(slots)
+    description = "\n".join(f"{s.label}: {type(s.component).__module__}."
+                            f"{type(s.component).__qualname__}" for s in slots)
+    parts = [_HEADER.format(description=description), *imports, "", ""]
+    parts += _context(slots, local, dim) + [""]
+    parts += _control(slots, local, dim) + [""]
+    parts += _propagate(slots, local) + [""]
+    parts += _observe(slots, local) + [""]
+    body = _RUN_PAPER if order == "paper" else _RUN_STANDARD
+    calls = {phase: _pass(phase) for phase in PHASES}
+    has = bool(_flt(slots))
+    calls.update(flt=", flt" if has else "", flt0=", flt[0]" if has else "",
+                 flt1=", flt[1]" if has else "",
+                 advance_flt="\n        _advance_rows(flt)" if has else "")
+    parts.append((_RUN_HEAD + body).format(order=order, F_DT=F_DT, I_STEPS=I_STEPS, **calls))
+    parts += [""] + _simulate_one(slots, local, dim)
+    parts.append(_DRIVERS)
+    return _drop_unused_views("\n".join(parts))
+
+
+# -- the file -------------------------------------------------------------------------
+
+def _sources(modules) -> list[Path]:
+    """The files whose code may be compiled in: each module's file and every Python file
+    beside it (the helpers a kernel module imports from its own package)."""
+    files = set()
+    for name in modules:
+        spec = importlib.util.find_spec(name)
+        if spec is None or not spec.origin:
+            raise ImportError(f"no module {name}")
+        origin = Path(spec.origin)
+        files.add(origin)
+        files.update(origin.parent.glob("*.py"))
+    return sorted(files)
+
+
+def digest(slots: list[Slot], order: str, dim: int, text: str) -> str:
+    """sha256 of the source, every module compiled into it, and the versions involved."""
+    import numba
+    import numpy
+
+    modules = sorted({path.split(":")[0] for s in slots for path in s.kernels.paths().values()}
+                     | set(_SUPPORT) | {__name__})
+    h = hashlib.sha256(text.encode())
+    for path in _sources(modules):
+        h.update(str(path).encode() + b"\0" + path.read_bytes() + b"\0")
+    h.update(f"numba {numba.__version__} numpy {numpy.__version__} "
+             f"python {sys.version}".encode())
+    return h.hexdigest()[:24]
+
+
+@contextmanager
+def _locked(path: Path):
+    """An exclusive lock on ``path`` (POSIX ``flock``; elsewhere none)."""
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX
+        yield
+        return
+    with open(path, "a+b") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+_MODULES: dict[str, object] = {}
+
+
+def loop_module(slots: list[Slot], order: str, dim: int):
+    """The imported generated module of this composition (written on first use).
+
+    Returns the module and the path of its lock file (held around a first compile).
+    """
+    text = source(slots, order, dim)
+    key = digest(slots, order, dim, text)
+    if key in _MODULES:
+        return _MODULES[key]
+    directory = cache_dir() / "loops"
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"loop_{key}.py"
+    with _locked(directory / f"loop_{key}.lock"):
+        if not path.exists() or path.read_text() != text:
+            partial = path.with_suffix(f".{os.getpid()}.tmp")
+            partial.write_text(text)
+            os.replace(partial, path)
+    name = f"formation_loop_{key}"
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    spec.loader.exec_module(module)
+    module.LOCK = directory / f"loop_{key}.lock"
+    _MODULES[key] = module
+    return module
+
+
+locked = _locked

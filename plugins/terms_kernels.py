@@ -1,0 +1,159 @@
+"""Kernels of the built-in controller terms (:mod:`formation.plugins.terms`,
+:mod:`formation.plugins.formation_terms`), on the contract of :mod:`formation.kernels`.
+
+Each ``accelerate`` returns agent ``i``'s contribution ``(x, y, z)`` (``z``
+unused in 2-D) in the numpy method's order of operations, so that results
+are bit-identical: sums over ``j`` in ascending order with ``j == i``
+included (the ``inf`` diagonal), ``array ** p`` through numpy's own loop.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from formation.kernels import kernel
+from formation.kernels.npmath import array_power
+
+
+@kernel
+def _repulsion(unit, gain, i, r):
+    """Inverse-distance (or unit-vector) repulsion of agent ``i`` from every other agent."""
+    three = r.shape[1] == 3
+    rx, ry = r[i, 0], r[i, 1]
+    rz = r[i, 2] if three else 0.0
+    px = py = pz = 0.0
+    for j in range(r.shape[0]):         # j == i adds (r_i - r_i) / inf, as numpy does
+        dx = rx - r[j, 0]
+        dy = ry - r[j, 1]
+        dz = rz - r[j, 2] if three else 0.0
+        if j == i:
+            d2 = np.inf
+        else:
+            d2 = 0.0
+            d2 += dx * dx
+            d2 += dy * dy
+            if three:
+                d2 += dz * dz
+        if unit:
+            d2 = math.sqrt(d2)
+        px += dx / d2
+        py += dy / d2
+        if three:
+            pz += dz / d2
+    return gain * px, gain * py, gain * pz
+
+
+@kernel
+def inverse_distance(i, gain, data, tune, positions):
+    """:class:`InverseDistanceRepulsion`: ``gain sum_j (r_i - r_j) / |r_i - r_j|^2``."""
+    return _repulsion(False, gain, i, positions)
+
+
+@kernel
+def unit_vector(i, gain, data, tune, positions):
+    """:class:`UnitVectorRepulsion`: ``gain sum_j (r_i - r_j) / |r_i - r_j|``."""
+    return _repulsion(True, gain, i, positions)
+
+
+@kernel
+def consensus(i, gain, data, tune, velocities):
+    """:class:`VelocityConsensus`: ``-gain sum_j (v_i - v_j)``."""
+    v = velocities
+    three = v.shape[1] == 3
+    vx, vy = v[i, 0], v[i, 1]
+    vz = v[i, 2] if three else 0.0
+    px = py = pz = 0.0
+    for j in range(v.shape[0]):
+        px += vx - v[j, 0]
+        py += vy - v[j, 1]
+        if three:
+            pz += vz - v[j, 2]
+    return -gain * px, -gain * py, -gain * pz
+
+
+@kernel
+def ring_spring(i, gain, data, tune, positions, leader_position):
+    """:class:`LeaderRingSpring`: ``-gain unit(r_i - r_l) (|r_i - r_l| - data[0])``."""
+    r, rl = positions, leader_position
+    three = r.shape[1] == 3
+    ox = r[i, 0] - rl[0]
+    oy = r[i, 1] - rl[1]
+    oz = r[i, 2] - rl[2] if three else 0.0
+    s = 0.0
+    s += ox * ox
+    s += oy * oy
+    if three:
+        s += oz * oz
+    dist = math.sqrt(s)
+    stretch = dist - data[0]
+    return (-gain * (ox / dist * stretch), -gain * (oy / dist * stretch),
+            -gain * (oz / dist * stretch))
+
+
+@kernel
+def velocity_match(i, gain, data, tune, velocities, leader_velocity):
+    """:class:`LeaderVelocityMatch`: ``-gain (v_i - v_l)``."""
+    v, vl = velocities, leader_velocity
+    pz = -gain * (v[i, 2] - vl[2]) if v.shape[1] == 3 else 0.0
+    return -gain * (v[i, 0] - vl[0]), -gain * (v[i, 1] - vl[1]), pz
+
+
+@kernel
+def obstacle_strengths(data, tune, scratch, obstacle_distance, obstacle_radius, power_workspace):
+    """:class:`ObstaclePowerRepulsion`, once a step: ``(reach / d) ** power`` of every agent and
+    obstacle into ``scratch[i * O + o]``; ``data`` = (power, surface), ``tune`` = (reach,)."""
+    n_obs, n_agents = obstacle_distance.shape
+    n = n_agents * n_obs
+    if n == 0:
+        return
+    reach, power, surface = tune[0], data[0], data[1] != 0.0
+    for i in range(n_agents):
+        for o in range(n_obs):
+            dist = obstacle_distance[o, i]
+            if surface:
+                dist = dist - obstacle_radius[o]
+            scratch[i * n_obs + o] = reach / dist
+    array_power(power_workspace, scratch, n, power)
+
+
+@kernel
+def obstacle_push(i, gain, data, tune, scratch, obstacle_direction):
+    """:class:`ObstaclePowerRepulsion`: ``gain sum_o dir_o w_o`` (``w`` from the step's
+    :func:`obstacle_strengths`)."""
+    n_obs, _, dim = obstacle_direction.shape
+    px = py = pz = 0.0
+    for o in range(n_obs):
+        w = scratch[i * n_obs + o]
+        px += obstacle_direction[o, i, 0] * w
+        py += obstacle_direction[o, i, 1] * w
+        if dim == 3:
+            pz += obstacle_direction[o, i, 2] * w
+    return gain * px, gain * py, gain * pz
+
+
+@kernel
+def offset_spring(i, gain, data, tune, positions, leader_position, leader_velocity):
+    """:class:`LeaderOffsetSpring`: ``-gain ((r_i - r_l) - slot_i)``, the slot turned to the
+    leader's heading when ``data[0]`` is 1; ``data[1:]`` the slots (A, D) row by row."""
+    r, rl, vl = positions, leader_position, leader_velocity
+    dim = r.shape[1]
+    three = dim == 3
+    base = 1 + i * dim
+    sx, sy = data[base], data[base + 1]
+    sz = data[base + 2] if three else 0.0
+    if data[0] != 0.0:
+        s = 0.0
+        s += vl[0] * vl[0]
+        s += vl[1] * vl[1]
+        speed = math.sqrt(s)
+        if speed > 0.0:
+            cos = vl[0] / speed
+            sin = vl[1] / speed
+        else:
+            cos = 1.0
+            sin = 0.0
+        sx, sy = cos * sx - sin * sy, sin * sx + cos * sy
+    pz = -gain * ((r[i, 2] - rl[2]) - sz) if three else 0.0
+    return -gain * ((r[i, 0] - rl[0]) - sx), -gain * ((r[i, 1] - rl[1]) - sy), pz

@@ -1,0 +1,253 @@
+"""The layers of docs/architecture.md ("Layers"), checked on the source by its imports.
+
+An AST walk over every module of the checkout's ``formation/`` (the core),
+``plugins/`` (``formation.plugins``) and ``cli/`` (``formation.cli``): every
+import counts, at the top of a module or inside a function, absolute or
+relative. Each violation is reported as ``module imports target (layer X ->
+layer Y)``.
+
+The rules, as the document states them:
+
+- the core imports neither the plug-ins nor the command line;
+- no layer imports a higher one (the order is :data:`LAYERS`, lowest first;
+  a module may import its own layer and any lower one);
+- a plug-in module imports only the public contracts (:data:`CONTRACTS`) of the toolkit
+  (within ``plugins/`` a module may import the package's own helpers, such as its kernels);
+- a command of the command line imports no other command: what two commands
+  share lives in ``cli/common.py`` (or the other shared helpers).
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+from pathlib import Path
+
+
+ROOT = Path(__file__).resolve().parent.parent
+
+#: checkout directory -> the package it is installed as
+PACKAGES = {"formation": "formation", "plugins": "formation.plugins", "cli": "formation.cli"}
+
+#: The layers, lowest first, each with the modules of ``formation/`` it holds (a package name
+#: covers its submodules). Keep in step with the "Layers" table of docs/architecture.md.
+LAYERS: list[tuple[str, tuple[str, ...]]] = [
+    ("base", ("errors", "suggest", "yamlio", "frozen", "notices", "output")),
+    ("contracts", ("params", "interfaces", "optimiser", "kernels")),
+    ("engine", ("engine", "fast")),
+    ("registry", ("registry",)),
+    ("scenario", ("validate", "overrides", "initial", "design", "design_section", "metric_names",
+                  "objective", "robust", "uncertainty", "scenario")),
+    ("execution", ("backends", "executors")),
+    ("api", ("api", "draws", "robust_problem", "problem", "records", "rundir", "study", "front",
+             "pareto_extremes", "pareto_seeds", "pareto_study", "analysis", "figures", "plotting",
+             "plot_robust", "run_report", "studies", "testing", "__init__")),
+    ("plugins", ("plugins",)),
+    ("cli", ("cli",)),
+]
+
+#: What a plug-in module may import of the toolkit: the public contracts.
+CONTRACTS = ("formation.interfaces", "formation.params", "formation.optimiser", "formation.kernels",
+             "formation.errors")
+
+#: The command line's shared helpers (``formation.cli.<name>``): any command may import them.
+CLI_SHARED = ("common", "progress", "validation")
+
+#: Modules that are part of one command (``module -> command module``), not commands themselves.
+CLI_PARTS = {"simulate_many": "simulate", "plugins_json": "plugins_cmd"}
+
+#: Modules whose imports are not checked yet, each with the issue that removes the entry
+#: (a package name covers its submodules).
+ALLOWED_MODULES: dict[str, str] = {}
+
+#: Known single violations: (importer, target, why). Each must still match an import.
+ALLOWED = [
+    # formation.evaluate (robust.evaluate, the API entry point) lives beside the robust spec
+    # types that the scenario layer parses: it belongs in the API layer (robust_problem or a
+    # module of its own); robust.py is not this change's to split
+    ("formation.robust", "formation.draws", "robust.evaluate belongs in the API layer"),
+]
+
+
+# -- the import graph ---------------------------------------------------------------------
+
+def module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT).with_suffix("")
+    parts = [PACKAGES[rel.parts[0]], *rel.parts[1:]]
+    if parts[-1] == "__init__" and len(parts) > 1:
+        parts = parts[:-1]
+    return ".".join(parts)
+
+
+def sources() -> dict[str, Path]:
+    found = {}
+    for top in PACKAGES:
+        for path in sorted((ROOT / top).rglob("*.py")):
+            if "__pycache__" not in path.parts:
+                found[module_name(path)] = path
+    return found
+
+
+MODULES = sources()
+
+
+def _known(name: str) -> str:
+    """The longest prefix of ``name`` that is a module or package of the checkout."""
+    parts = name.split(".")
+    for k in range(len(parts), 0, -1):
+        candidate = ".".join(parts[:k])
+        if candidate in MODULES:
+            return candidate
+    return name
+
+
+def imports(module: str) -> list[tuple[str, int]]:
+    """``(target module, line)`` of every toolkit import in ``module``."""
+    path = MODULES[module]
+    tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
+    package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            for alias in node.names:
+                found.append((alias.name, node.lineno))
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = package.split(".")
+                base = base[:len(base) - (node.level - 1)]
+                target = ".".join(base + ([node.module] if node.module else []))
+            else:
+                target = node.module or ""
+            # `from formation import fast` imports the module formation.fast
+            for alias in node.names:
+                sub = f"{target}.{alias.name}"
+                found.append((sub if sub in MODULES else target, node.lineno))
+    return sorted({(_known(t), line) for t, line in found
+                   if t == "formation" or t.startswith("formation.")}, key=lambda item: item[1])
+
+
+def layer_of(module: str) -> str:
+    rest = module.split(".", 1)[1] if "." in module else "__init__"
+    for layer, members in LAYERS:
+        if any(rest == member or rest.startswith(member + ".") for member in members):
+            return layer
+    raise AssertionError(f"{module} is in no layer: add it to LAYERS and to docs/architecture.md")
+
+
+RANK = {layer: i for i, (layer, _) in enumerate(LAYERS)}
+
+
+def _within(name: str, prefix: str) -> bool:
+    return name == prefix or name.startswith(prefix + ".")
+
+
+def _allowed(module: str, target: str) -> bool:
+    return any(_within(module, m) for m in ALLOWED_MODULES) or any(
+        _within(module, m) and _within(target, t) for m, t, _ in ALLOWED)
+
+
+def _contract(target: str) -> bool:
+    return any(target == c or target.startswith(c + ".") for c in CONTRACTS)
+
+
+def _is_core(module: str) -> bool:
+    return layer_of(module) not in ("plugins", "cli")
+
+
+def _cli_command(module: str) -> str | None:
+    """The command a module of the command line belongs to (``None``: a shared helper or main)."""
+    name = module.split(".")[-1]
+    if not module.startswith("formation.cli.") or name in CLI_SHARED or name == "main":
+        return None
+    return CLI_PARTS.get(name, name)
+
+
+def violations() -> list[str]:
+    found = []
+    for module in MODULES:
+        source = layer_of(module)
+        for target, line in imports(module):
+            if target == module or _allowed(module, target):
+                continue
+            goal = layer_of(target)
+            why = f"{module} imports {target} (layer {source} -> layer {goal})"
+            if _is_core(module) and goal in ("plugins", "cli"):
+                found.append(f"{why}: the core imports no plug-in and no command line [line {line}]")
+            elif source == "cli" and goal == "plugins":
+                found.append(f"{why}: only the registry loads plug-ins [line {line}]")
+            elif RANK[goal] > RANK[source]:
+                found.append(f"{why}: a lower layer imports a higher one [line {line}]")
+            elif source == "plugins" and goal != "plugins" and not _contract(target):
+                found.append(f"{why}: a plug-in imports only the public contracts "
+                             f"({', '.join(CONTRACTS)}) [line {line}]")
+            elif source == "cli" and goal == "cli":
+                mine, theirs = _cli_command(module), _cli_command(target)
+                if theirs is not None and theirs != mine:
+                    found.append(f"{why}: a command imports no other command; shared code lives in "
+                                 f"cli/common.py [line {line}]")
+    return found
+
+
+# -- the tests ----------------------------------------------------------------------------
+
+def test_every_module_is_in_a_layer():
+    for module in MODULES:
+        layer_of(module)
+
+
+def test_the_layers_hold():
+    found = violations()
+    assert not found, f"{len(found)} layering violation(s):\n" + "\n".join(found)
+
+
+def test_every_allowance_is_still_needed():
+    """An allow-list entry that matches no import any more is removed."""
+    stale = []
+    for m, t, why in ALLOWED:
+        if not any(_within(module, m) and any(_within(target, t) for target, _ in imports(module))
+                   for module in MODULES):
+            stale.append(f"{m} -> {t} ({why})")
+    assert not stale, "allow-list entries that match nothing: " + "; ".join(stale)
+
+
+def test_the_checker_sees_a_violation():
+    """The walk itself works: a plug-in import in the core and an upward import are found."""
+    tree = ast.parse("from formation.plugins.obstacles import Circle\nfrom ..registry import x\n")
+    assert [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom)] == [
+        "formation.plugins.obstacles", "registry"]
+    assert layer_of("formation.plugins.obstacles") == "plugins"
+    assert RANK[layer_of("formation.registry")] > RANK[layer_of("formation.params")]
+    assert RANK[layer_of("formation.cli.simulate")] > RANK[layer_of("formation.api")]
+
+
+def test_the_document_names_every_layer():
+    text = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    section = text.split("## Layers", 1)[1].split("\n## ", 1)[0]
+    for layer, members in LAYERS:
+        row = next((line for line in section.splitlines() if line.startswith(f"| {layer} |")), None)
+        assert row is not None, f"docs/architecture.md, Layers: no row for layer {layer!r}"
+        for member in members:
+            if member != "__init__":
+                assert f"`{member}`" in row, f"docs/architecture.md, Layers: {member} not in row {layer}"
+
+
+def _plugin_class_names() -> set[str]:
+    names = set()
+    for module, path in MODULES.items():
+        if layer_of(module) == "plugins":
+            tree = ast.parse(path.read_text(encoding="utf-8"))
+            names |= {n.name for n in tree.body if isinstance(n, ast.ClassDef) and not n.name.startswith("_")}
+    return names
+
+
+def test_the_compiled_path_names_no_plugin_class():
+    names = _plugin_class_names()
+    assert names, "no plug-in classes found"
+    pattern = re.compile(r"\b(" + "|".join(sorted(map(re.escape, names))) + r")\b")
+    hits = []
+    for module, path in MODULES.items():
+        if module == "formation.fast" or module.startswith("formation.fast."):
+            for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
+                for match in pattern.finditer(line):
+                    hits.append(f"{module}:{number}: {match.group(0)}")
+    assert not hits, "the compiled path names plug-in classes:\n" + "\n".join(hits)
