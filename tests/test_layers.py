@@ -251,3 +251,15 @@ def test_the_compiled_path_names_no_plugin_class():
                 for match in pattern.finditer(line):
                     hits.append(f"{module}:{number}: {match.group(0)}")
     assert not hits, "the compiled path names plug-in classes:\n" + "\n".join(hits)
+
+
+def test_every_package_is_installed():
+    """pyproject.toml lists its packages explicitly: a new package left out installs nothing
+    (an editable install hides it; a wheel does not)."""
+    import tomllib
+
+    listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
+    found = {"formation." + ".".join(p.parent.relative_to(ROOT / "formation").parts)
+             if p.parent != ROOT / "formation" else "formation"
+             for p in (ROOT / "formation").rglob("__init__.py") if "__pycache__" not in p.parts}
+    assert found <= listed, f"pyproject.toml [tool.setuptools] packages misses {sorted(found - listed)}"
