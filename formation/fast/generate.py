@@ -510,6 +510,8 @@ def _locked(path: Path):
 
 
 _MODULES: dict[str, object] = {}
+#: composition (every slot's role, kernels and reads; the step order; the dimension) -> module
+_BY_COMPOSITION: dict[tuple, object] = {}
 
 
 def loop_module(slots: list[Slot], order: str, dim: int):
@@ -517,9 +519,13 @@ def loop_module(slots: list[Slot], order: str, dim: int):
 
     Returns the module and the path of its lock file (held around a first compile).
     """
+    composition = (tuple(slot.signature() for slot in slots), order, dim)
+    if composition in _BY_COMPOSITION:     # the source and its digest once per process
+        return _BY_COMPOSITION[composition]
     text = source(slots, order, dim)
     key = digest(slots, order, dim, text)
     if key in _MODULES:
+        _BY_COMPOSITION[composition] = _MODULES[key]
         return _MODULES[key]
     directory = cache_dir() / "loops"
     directory.mkdir(parents=True, exist_ok=True)
@@ -536,6 +542,7 @@ def loop_module(slots: list[Slot], order: str, dim: int):
     spec.loader.exec_module(module)
     module.LOCK = directory / f"loop_{key}.lock"
     _MODULES[key] = module
+    _BY_COMPOSITION[composition] = module
     return module
 
 
