@@ -395,7 +395,7 @@ def main(argv=None) -> int:
     print(f"paper scenario; 1 024 designs uniform in the bounds, seed {args.seed}; "
           f"numba {fast.numba.__version__}, {fast.max_threads()} threads; numpy's power loop "
           f"reused: {bool(fast.power_loop())}; load average {os.getloadavg()[0]:.2f}")
-    print(f"kernels ready in {fast.warmup():.2f} s (numba cache); reference loop: "
+    print(f"kernels ready in {fast.warmup(scenario.model):.2f} s (numba cache); reference loop: "
           f"{best_of(1, lambda: check_reference(scenario))[0]:.2f} s to compile or load and "
           f"reproduce 141.9 / 34.0 / 34.7 s")
 

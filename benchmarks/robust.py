@@ -117,7 +117,7 @@ def main() -> None:
     scenario = formation.load_scenario("paper", overrides={"objective.failure": "constraint"})
     from formation import fast
 
-    fast.warmup()
+    fast.warmup(scenario.model)
     print(f"paper scenario; numba threads {fast.max_threads()}; load average "
           f"{os.getloadavg()[0]:.2f}\n")
     rate = cost_per_simulation(scenario, args.candidates, args.draws, args.repeat)
