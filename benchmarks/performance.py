@@ -294,9 +294,9 @@ def end_to_end_table(warm: dict, cold: list[dict]) -> str:
     body = [[f"{m} (warm)", str(r["evaluations"]), f"{r['seconds']:.2f}", f"{r['best']:.1f}"]
             for m, r in warm.items()]
     for run in cold:
-        body.append([f"fresh process, {run['label']}: import + first simulate (serial driver)",
+        body.append([f"fresh process, {run['label']}: import + first simulate (compiles the driver)",
                      "1", f"{run['first_result']:.2f}", ""])
-        body.append([f"fresh process, {run['label']}: interior-point (+ parallel driver)",
+        body.append([f"fresh process, {run['label']}: interior-point",
                      str(run["evaluations"]), f"{run['interior_point']:.2f}",
                      f"(whole process {run['process']:.1f} s)"])
     return table(header, body)

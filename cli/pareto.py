@@ -35,6 +35,9 @@ from formation.cli.validation import PYMOO_SEED, declared
 @click.option("--extreme-share", type=NumberList(), default=None, metavar="s1,s2,...",
               help="Part of the budget for each objective's extreme search (one number: split "
                    "equally; default 0.25 for the first objective, 0.05 for each other).")
+@click.option("--refine-share", type=float, default=None, metavar="SHARE",
+              help="Part of the budget spent last on small steps from the front's designs "
+                   "(default 0.15; 0: NSGA spends the rest).")
 @option_option
 @prefilter_option
 @click.option("--log", "log_objectives", default=None, metavar="METRICS",
@@ -55,7 +58,7 @@ from formation.cli.validation import PYMOO_SEED, declared
                    "front in DIR).")
 @click.option("--json", "as_json", is_flag=True, help="Print the front and hypervolume as JSON.")
 def pareto(scenario, objectives, budget, seed, seeds, pop_size, constraints, init_from, extreme_method,
-           extreme_share, options, prefilter, log_objectives, reference_point, marks, robust, draws,
+           extreme_share, refine_share, options, prefilter, log_objectives, reference_point, marks, robust, draws,
            draw_seed, max_failure_rate, workers, scheduler, overrides, out, as_json):
     """Find the non-dominated designs of SCENARIO for two or more metrics.
 
@@ -63,7 +66,8 @@ def pareto(scenario, objectives, budget, seed, seeds, pop_size, constraints, ini
     are constraints the algorithm handles. The study evaluates the
     scenario's reference designs (and --init-from designs) first, then
     searches each objective's extreme with --extremes, then runs NSGA-II
-    (NSGA-III for three or more objectives) from the best designs so far.
+    (NSGA-III for three or more objectives) from the best designs so far,
+    and spends the last --refine-share on small steps from the front.
     The front is the non-dominated set of every feasible point evaluated;
     its knee point is named. With --robust every objective is a statistic
     over the scenario's uncertainty draws.
@@ -82,7 +86,7 @@ def pareto(scenario, objectives, budget, seed, seeds, pop_size, constraints, ini
             loaded, objectives.split(",") if objectives else None, budget, seed, seeds, pop_size,
             constraints, init_from, extreme_method, extreme_share, parse_options(options),
             prefilter, log_objectives, reference_point, marks, robust, draws, draw_seed,
-            max_failure_rate, executor, out, progress)
+            max_failure_rate, executor, out, progress, refine_share=refine_share)
     if as_json:
         echo_json(report)
     elif seeds == 1:

@@ -199,7 +199,7 @@ def yaml_example(group: str, name: str, cls) -> list[str]:
              "metrics": "settling" if getattr(cls, "stops", False) else "metrics[i]"}[group]
     lines = [f"{place}: {{kind: {name}{fields}}}"]
     prefix = {"schedules": "controller.schedule", "filters": "controller.filter",
-              "metrics": "settling"}.get(group)
+              "metrics": "settling", "dynamics": "dynamics", "obstacles": "obstacles[i]"}.get(group)
     if prefix and (group != "metrics" or getattr(cls, "stops", False)):
         lines += [f"design sets: {prefix}.{p.name}" for p in params if p.role == "tunable"]
     return lines

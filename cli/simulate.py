@@ -11,7 +11,7 @@ from formation.cli.common import (NumberList, echo_json, echo_table, format_numb
 
 RUN_FILES = ("result.json", "trajectory.npz", "trajectory.csv", "scenario.yaml", "paths.png",
              "error.png")
-"""What ``--out DIR`` writes."""
+"""What ``--out DIR`` writes (and ``filter.png`` for a scenario with a safety filter)."""
 
 HEADLINE = ("settling_time", "min_agent_distance", "min_obstacle_distance")
 """Metrics reported first, in this order."""
@@ -55,7 +55,7 @@ def simulate(scenario, designs, overrides, as_json, out):
         simulate_many(loaded, list(designs), as_json, out)
         return
     design = designs[0] if designs else None
-    result = run_simulation(loaded, design, record=out is not None)
+    result = run_simulation(loaded, design, record=out is not None, one_off=True)
     row = {"scenario": loaded.name, **result.row(0)}
     if out is not None:
         write_run(out, loaded, result, row)
@@ -88,7 +88,8 @@ def summary_rows(scenario, row: dict, units: dict[str, str], out: Path | None) -
     rows += [(name.replace("_", " "), format_number(row[name], units[name])) for name in metrics]
     rows.append(("simulated", f"{row['steps']} steps, {format_number(row['duration'], 's')}"))
     if out is not None:
-        rows.append(("written", f"{out}: {', '.join(RUN_FILES)}"))
+        files = RUN_FILES + (("filter.png",) if scenario.model.filter is not None else ())
+        rows.append(("written", f"{out}: {', '.join(files)}"))
     return rows
 
 
@@ -131,7 +132,11 @@ def trace_arrays(trace) -> dict:
     """The recorded arrays of a :class:`~formation.engine.Trace` by field name."""
     names = ("time", "positions", "velocities", "acceleration", "leader_position",
              "leader_velocity", "mode", "error")
-    return {name: getattr(trace, name) for name in names}
+    arrays = {name: getattr(trace, name) for name in names}
+    for name in ("filter_active", "filter_change", "filter_infeasibility", "barrier"):
+        if getattr(trace, name, None) is not None:     # what the safety filter did, per step
+            arrays[name] = getattr(trace, name)
+    return arrays
 
 
 def trajectory_csv(trace) -> str:

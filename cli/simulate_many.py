@@ -24,7 +24,7 @@ def simulate_many(scenario, designs: list[list[float]], as_json: bool, out: Path
     from formation.api import simulate
     from formation.cli.simulate import write_run
 
-    result = simulate(scenario, designs, record=out is not None)
+    result = simulate(scenario, designs, record=out is not None, one_off=True)
     labels = design_labels(scenario, designs)
     rows = [{"scenario": scenario.name, "label": label, **result.row(i)} for i, label in enumerate(labels)]
     if out is not None:

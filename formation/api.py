@@ -87,7 +87,8 @@ def _scalar(value) -> float | None:
 
 
 def simulate(scenario: Scenario, design=None, record: bool = False,
-             executor=None, backend: str | None = None) -> SimulationResult:
+             executor=None, backend: str | None = None,
+             one_off: bool = False) -> SimulationResult:
     """Simulate one or many design vectors on a scenario in one batched pass.
 
     Parameters
@@ -105,6 +106,12 @@ def simulate(scenario: Scenario, design=None, record: bool = False,
         What simulates the batch (:func:`formation.backends.choose`; default:
         the compiled kernels when every component has one, unless
         ``FORMATION_ENGINE=numpy``). Recording always runs numpy.
+    one_off : bool
+        A simulation not followed by many more (a command's single run):
+        with the default backend, a batch of at most
+        :data:`formation.backends.SMALL_BATCH` then runs on numpy while the
+        compiled step loop is not built yet (seconds, against tens of seconds
+        for a first compile; the same numbers).
 
     Returns
     -------
@@ -125,8 +132,8 @@ def simulate(scenario: Scenario, design=None, record: bool = False,
     elif record:
         outcome = NumpyBackend().run(scenario.model, scenario.candidate_params(batch), record=True)
     else:
-        outcome = choose(scenario.model, backend).run(scenario.model,
-                                                      scenario.candidate_params(batch))
+        outcome = choose(scenario.model, backend, batch=len(batch) if one_off else None).run(
+            scenario.model, scenario.candidate_params(batch))
     feasible = np.array([f is None for f in outcome.failure])
     units = {m.result_name: m.unit for m in scenario.model.all_metrics}
     return SimulationResult(batch, outcome.metrics, feasible, outcome.failure, outcome.settled,

@@ -10,7 +10,10 @@ executors' workers), never inside the engine's loop: ``"compiled"`` when
 every component of the model has a kernel, else ``"numpy"``; a name forces
 one (``"compiled"`` then fails with the components that have no kernel),
 and the environment variable ``FORMATION_ENGINE=numpy`` is the default
-when no name is given. Executors (:mod:`formation.executors`) split a batch
+when no name is given. Given the batch, ``"auto"`` also runs numpy when
+the compiled driver is not built yet and the batch is small (at most
+:data:`SMALL_BATCH` candidates): a few simulations on numpy take seconds,
+a first compile tens of seconds, and the results are the same bit for bit. Executors (:mod:`formation.executors`) split a batch
 across processes and call the backend named in each job, so the two
 compose: any backend on any executor.
 """
@@ -24,6 +27,8 @@ from typing import ClassVar
 from .engine import CandidateParams, Model, Outcome
 
 NAMES = ("auto", "numpy", "compiled")
+#: the largest batch ``"auto"`` runs on numpy rather than compiling the driver first
+SMALL_BATCH = 16
 ALIASES = {"fast": "compiled"}
 """Older names, accepted on input."""
 
@@ -81,8 +86,13 @@ class CompiledBackend(Backend):
         return fast.run(model, params, self.threads)
 
 
-def choose(model: Model, name: str | None = None, threads: int | None = None) -> Backend:
+def choose(model: Model, name: str | None = None, threads: int | None = None,
+           batch: int | None = None) -> Backend:
     """The backend for ``model``: ``name`` (``auto``, ``numpy``, ``compiled``) or the environment's.
+
+    ``batch``, optional: how many candidates the backend will run; ``auto``
+    takes numpy for at most :data:`SMALL_BATCH` of them while the compiled
+    driver is not built (see the module's docstring).
 
     Raises
     ------
@@ -101,6 +111,11 @@ def choose(model: Model, name: str | None = None, threads: int | None = None) ->
     compiled = CompiledBackend(threads)
     problems = compiled.unsupported(model)
     if not problems:
+        if name == "auto" and batch is not None and batch <= SMALL_BATCH:
+            from . import fast
+
+            if not fast.ready(model):
+                return NumpyBackend()
         return compiled
     if name == "compiled":
         raise ValueError("the compiled backend cannot run this model: " + "; ".join(problems))

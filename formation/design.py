@@ -1,7 +1,8 @@
 """The design vector: the tunable numbers an optimiser moves, declared in a scenario.
 
 Each design variable names what it sets (a gain in one mode, or a tunable
-parameter of a term or the schedule), a scale between its raw value and the
+parameter of a term, the schedule, the filter, the settling metric, the
+dynamics or an obstacle), a scale between its raw value and the
 effective one (``effective = scale * raw``; the paper's avoidance gains are
 ``[x1, x2/10, x3/100, x4/10, x5]``), its bounds and its initial value, all in
 raw units. The bounds, the labels of reports and the validation of a
@@ -30,7 +31,9 @@ class Target:
     Attributes
     ----------
     component : str
-        ``"gains"``, ``"schedule"``, ``"terms.<id>"`` or ``"metrics.<name>"``.
+        ``"gains"``, or the :class:`~formation.engine.CandidateParams` key of the
+        component: ``"schedule"``, ``"terms.<id>"``, ``"filter"``,
+        ``"metrics.<name>"``, ``"dynamics"`` or ``"obstacles[<i>]"``.
     name : str
         Parameter (or gain) name.
     term : str

@@ -9,6 +9,7 @@ written in the file must agree with it, so a file never says two things).
 from __future__ import annotations
 
 import math
+import re
 
 from .design import DesignMap, DesignVariable, Target
 from .engine import Model
@@ -83,8 +84,26 @@ def _target(w: Where, item, path, sets, model: Model, modes) -> Target:
         return _tunable_target(fail, model.filter, "filter", parts[2])
     if parts[0] == "settling" and len(parts) == 2:
         return _tunable_target(fail, model.settling, "metrics.settling_time", parts[1])
+    if parts[0] == "dynamics" and len(parts) == 2:
+        if getattr(model, "filter", None) is not None:
+            raise fail("the safety filter (controller.filter) reads the dynamics once, when the "
+                       "scenario is built: a design may not set them in a scenario with a filter")
+        return _tunable_target(fail, model.dynamics, "dynamics", parts[1])
+    obstacle = _OBSTACLE.fullmatch(sets)
+    if obstacle is not None:
+        index, name = int(obstacle.group(1)), obstacle.group(2)
+        count = len(model.obstacles)
+        if index >= count:
+            have = f"obstacles[0] to obstacles[{count - 1}]" if count else "none"
+            raise fail(f"no obstacle {index}: the scenario has {count} ({have})")
+        return _tunable_target(fail, model.obstacles[index], f"obstacles[{index}]", name)
     raise fail("expected controller.gains.MODE.TERM[.GAIN], controller.schedule.PARAM, "
-               "controller.terms.TERM.PARAM, controller.filter.PARAM or settling.PARAM")
+               "controller.terms.TERM.PARAM, controller.filter.PARAM, settling.PARAM, "
+               "dynamics.PARAM or obstacles[I].PARAM")
+
+
+#: ``obstacles[I].PARAM``
+_OBSTACLE = re.compile(r"obstacles\[(\d+)\]\.(\w+)")
 
 
 def _tunable_target(fail, component, key, name) -> Target:
@@ -138,6 +157,11 @@ def _resolve_tunable(w: Where, tree, model: Model, var: DesignVariable) -> None:
         component, node = model.terms[term_id], tree["controller"]["terms"][term_id]
     elif key == "filter":
         component, node = model.filter, tree["controller"]["filter"]
+    elif key == "dynamics":
+        component, node = model.dynamics, tree["dynamics"]
+    elif key.startswith("obstacles["):
+        index = int(key[len("obstacles["):-1])
+        component, node = model.obstacles[index], tree["obstacles"][index]
     else:
         component, node = model.settling, tree["settling"]
     value = var.scale * var.initial

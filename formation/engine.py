@@ -32,7 +32,7 @@ import numpy as np
 
 from .errors import FormationError, PluginFailure, ScenarioError
 from .interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, Leader, Limits,
-                         Metric, Obstacle, SafetyFilter, SettlingMetric, StepContext)
+                         Metric, Obstacle, SafetyFilter, SettlingMetric, StatefulTerm, StepContext)
 
 ORDERS = ("paper", "standard")
 
@@ -85,8 +85,9 @@ class CandidateParams:
     Attributes
     ----------
     components : dict of str to dict of str to ndarray (B,)
-        Tunable parameters by component key (``"schedule"``, ``"terms.<id>"``,
-        ``"metrics.<result_name>"``).
+        Tunable parameters by component key (``"dynamics"``, ``"terms.<id>"``,
+        ``"filter"``, ``"schedule"``, ``"obstacles[<i>]"``, ``"metrics.<result_name>"``).
+        A tunable missing here takes the component's attribute (the scenario's value).
     gains : dict of str to dict of str to ndarray (B, n_modes)
         Gains by term id and gain name, one column per schedule mode.
     """
@@ -123,6 +124,14 @@ class Trace:
     mode : ndarray of int, shape (T,)
     error : ndarray, shape (T,)
         The settling metric's error signal.
+    params : CandidateParams or None
+        This candidate's parameters (a batch of one): what a design set, e.g.
+        an obstacle's radius, for figures of the run.
+    filter_active, filter_change, filter_infeasibility : ndarray, shape (T, A), or None
+        What the safety filter did to the command of each observed step (the
+        step context's fields of those names); ``None`` without a filter.
+    barrier : ndarray, shape (T,), or None
+        The step's lowest barrier value (``nan`` where nothing was filtered).
     """
 
     time: np.ndarray
@@ -133,6 +142,11 @@ class Trace:
     leader_velocity: np.ndarray
     mode: np.ndarray
     error: np.ndarray
+    params: CandidateParams | None = None
+    filter_active: np.ndarray | None = None
+    filter_change: np.ndarray | None = None
+    filter_infeasibility: np.ndarray | None = None
+    barrier: np.ndarray | None = None
 
 
 @dataclass
@@ -189,14 +203,27 @@ class _Run:
         for place, metric in _metric_places(model):
             blame(place, "metrics", metric)
             self.metric_states.append(metric.init_state(batch))
-        self.passed = np.zeros(len(model.obstacles), dtype=bool)
-        self.radii = np.array([o.radius for o in model.obstacles], dtype=np.float64)
+        self.term_states = {}
+        for term_id, term in model.terms.items():
+            if isinstance(term, StatefulTerm):
+                blame(f"controller.terms.{term_id}", "terms", term)
+                self.term_states[term_id] = term.init_state(batch)
+        self.passed = np.zeros((batch, len(model.obstacles)), dtype=bool)
+        self.radii = np.zeros((batch, len(model.obstacles)))
+        for i, obstacle in enumerate(model.obstacles):
+            blame(f"obstacles[{i}]", "obstacles", obstacle)
+            radius = obstacle.radius_of(self.own_params(f"obstacles[{i}]", obstacle), batch)
+            self.radii[:, i] = np.asarray(radius, dtype=np.float64).reshape(batch)
         self.final_metrics = {m.result_name: np.full(batch, np.nan) for m in model.all_metrics}
         self.settled = np.zeros(batch, dtype=bool)
         self.partial = np.full(batch, np.nan)
         self.failure: list = [None] * batch
         self.steps = np.zeros(batch, dtype=np.int64)
         self.record = [] if record else None
+
+    def own_params(self, key: str, component) -> dict[str, np.ndarray]:
+        """A component's tunables per candidate (``key`` in :class:`CandidateParams`), (B,) each."""
+        return component.tunable_values(self.params.for_component(key), len(self.alive))
 
     # -- one step's pieces -------------------------------------------------
     def context(self, step: int, positions: np.ndarray, velocities: np.ndarray) -> StepContext:
@@ -208,25 +235,33 @@ class _Run:
         leader_v = np.broadcast_to(leader_v, (batch, leader_v.shape[-1]))
         dims = positions.shape
         if model.obstacles:
-            measured, leader_distances = [], []
-            for i, obstacle in enumerate(model.obstacles):
-                self.blame(f"obstacles[{i}]", "obstacles", obstacle)
-                measured.append(obstacle.measure(positions))
-                leader_distances.append(obstacle.measure(leader_r[:1, None, :])[0][0, 0])
-            distance = np.stack([m[0] for m in measured], axis=1)
-            direction = np.stack([m[1] for m in measured], axis=1)
-            leader_distance = np.min(leader_distances)
-            for i, obstacle in enumerate(model.obstacles):
-                if not self.passed[i]:
-                    self.blame(f"obstacles[{i}]", "obstacles", obstacle)
-                    self.passed[i] = bool(obstacle.passed(leader_r[:1], leader_v[:1])[0])
+            distance, direction, leader_distance = self.measure_obstacles(
+                t, positions, leader_r, leader_v)
         else:
             distance = np.zeros((batch, 0, dims[1]))
             direction = np.zeros((batch, 0, dims[1], dims[2]))
-            leader_distance = np.inf
+            leader_distance = np.full(batch, np.inf)
         return StepContext(step, t, positions, velocities, leader_r, leader_v, distance, direction,
-                           self.radii, np.full(batch, leader_distance),
-                           np.full(batch, bool(self.passed.all())))
+                           self.radii, leader_distance, self.passed.all(axis=1))
+
+    def measure_obstacles(self, t, positions, leader_r, leader_v):
+        """Every obstacle at ``t``: agents' distances (B, O, A) and directions (B, O, A, D), the
+        leader's distance to the nearest core (B,); advances the passage latches (B, O)."""
+        measured, leader_distances = [], []
+        leader_points = np.ascontiguousarray(leader_r)[:, None, :]
+        for i, obstacle in enumerate(self.model.obstacles):
+            self.blame(f"obstacles[{i}]", "obstacles", obstacle)
+            params = self.own_params(f"obstacles[{i}]", obstacle)
+            measured.append(obstacle.measure(positions, t, params))
+            leader_distances.append(obstacle.measure(leader_points, t, params)[0][:, 0])
+            waiting = ~self.passed[:, i]
+            if waiting.any():
+                now = obstacle.passed(np.ascontiguousarray(leader_r), np.ascontiguousarray(leader_v),
+                                      t, params)
+                self.passed[:, i] |= np.asarray(now, dtype=bool) & waiting
+        distance = np.stack([m[0] for m in measured], axis=1)
+        direction = np.stack([m[1] for m in measured], axis=1)
+        return distance, direction, np.min(np.stack(leader_distances), axis=0)
 
     def control(self, ctx: StepContext) -> None:
         """Choose the mode and the limited command for ``ctx``; stores both on it."""
@@ -241,7 +276,11 @@ class _Run:
             for gain, table in self.params.gains.get(term_id, {}).items():
                 term_params[gain] = table[rows, mode]
             self.blame(f"controller.terms.{term_id}", "terms", term)
-            contribution = term.acceleration(ctx, term_params)
+            if term_id in self.term_states:
+                contribution = term.acceleration(ctx, term_params, self.term_states[term_id],
+                                                 model.dt)
+            else:
+                contribution = term.acceleration(ctx, term_params)
             _check_shape(contribution, ctx.positions.shape, "acceleration")
             total = contribution if total is None else total + contribution
         if total is None:
@@ -272,7 +311,8 @@ class _Run:
     def propagate(self, positions, velocities, acceleration):
         model = self.model
         self.blame("dynamics", "dynamics", model.dynamics)
-        positions, velocities = model.dynamics.step(positions, velocities, acceleration, model.dt)
+        positions, velocities = model.dynamics.step(positions, velocities, acceleration, model.dt,
+                                                    self.own_params("dynamics", model.dynamics))
         _check_shape(positions, acceleration.shape, "positions")
         _check_shape(velocities, acceleration.shape, "velocities")
         self.blame("limits", "limits", model.limits)
@@ -336,6 +376,10 @@ class _Run:
         self.saturated = self.saturated[keep]
         self.params = self.params.subset(keep)
         self.schedule_state = {k: v[keep] for k, v in self.schedule_state.items()}
+        self.term_states = {term_id: {k: v[keep] for k, v in state.items()}
+                            for term_id, state in self.term_states.items()}
+        self.passed = self.passed[keep]
+        self.radii = self.radii[keep]
         self.metric_states = [{k: v[keep] for k, v in s.items()} for s in self.metric_states]
         if self.model.filter is not None:
             self.filter_state = {k: v[keep] for k, v in self.filter_state.items()}
@@ -388,6 +432,8 @@ def check_trace_size(model, batch: int) -> None:
     """
     agents, dim = model.initial_positions.shape[-2:]
     per_step = agents * dim * 3 + 2 * dim + 2  # positions, velocities, command; leader; time, mode
+    if model.filter is not None:
+        per_step += 3 * agents + 1             # what the filter did
     size = 8 * per_step * (model.steps + 1) * batch
     if size > MAX_TRACE_BYTES:
         raise ScenarioError(f"recording {batch} run(s) of {model.steps:,} steps x {agents} agents needs "
@@ -420,7 +466,7 @@ def _run_numpy(model: Model, params: CandidateParams, record: bool, blame: "_Bla
             break
     state.finish_at_horizon()
     blame("settling", "metrics", model.settling)
-    traces = _assemble(model, state.record, params.batch) if record else None
+    traces = _assemble(model, state.record, params) if record else None
     return Outcome(state.final_metrics, state.settled, state.failure, state.steps, state.partial,
                    traces)
 
@@ -442,22 +488,28 @@ def _standard_step(state: _Run, ctx: StepContext, step: int):
     return state.context(step + 1, positions, velocities), finished
 
 
-def _assemble(model: Model, record: list, batch: int) -> list[Trace]:
-    rows: list[list] = [[] for _ in range(batch)]
+def _assemble(model: Model, record: list, params: CandidateParams) -> list[Trace]:
+    rows: list[list] = [[] for _ in range(params.batch)]
     for alive, ctx in record:
         for local, index in enumerate(alive):
             rows[index].append((ctx, local))
     traces = []
-    for items in rows:
+    for index, items in enumerate(rows):
         def pick(attr, items=items):
             return np.array([getattr(c, attr)[i] for c, i in items])
         positions, velocities = pick("positions"), pick("velocities")
         leader_r, leader_v = pick("leader_position"), pick("leader_velocity")
+        filtered = {}
+        if model.filter is not None:   # what the filter did to each step's command
+            filtered = {name: pick(name) for name in ("filter_active", "filter_change",
+                                                      "filter_infeasibility", "barrier")}
+            filtered["filter_active"] = filtered["filter_active"].astype(bool)
         traces.append(Trace(
             time=np.array([c.t for c, _ in items]), positions=positions, velocities=velocities,
             acceleration=pick("acceleration"), leader_position=leader_r, leader_velocity=leader_v,
             mode=pick("mode").astype(int),
-            error=model.settling.error(positions, velocities, leader_r, leader_v)))
+            error=model.settling.error(positions, velocities, leader_r, leader_v),
+            params=params.subset(np.array([index])), **filtered))
     return traces
 
 

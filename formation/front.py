@@ -17,6 +17,7 @@ population. :mod:`formation.pareto_seeds` runs a study over several seeds.
 from __future__ import annotations
 
 import dataclasses
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -24,6 +25,7 @@ import numpy as np
 from .errors import FormationError
 from .metric_names import ALIASES  # noqa: F401 - the aliases' one home; kept importable from here
 from .pareto_extremes import ExtremeSearch
+from .pareto_refine import Refinement
 from .problem import BudgetExhausted, Evaluation, Problem
 
 class ParetoError(FormationError):
@@ -204,15 +206,16 @@ def pareto_spec(scenario, spec=None, floors=()):
 def run_pareto(scenario, objectives, budget: int, seed: int, pop_size: int = 100,
                floors=(), listeners=(), *, spec=None, executor=None, initial=None,
                extremes: ExtremeSearch = ExtremeSearch(), log_objectives=None,
-               reference_point=None, record_to=None,
-               prefilter: str = "none") -> tuple[Front, Problem, StudyRecord]:
+               reference_point=None, record_to=None, prefilter: str = "none",
+               refinement: Refinement = Refinement()) -> tuple[Front, Problem, StudyRecord]:
     """Find the non-dominated feasible designs of ``scenario`` for ``objectives``.
 
     The start designs (the scenario's initial point and references, and
     ``initial``) are evaluated first, then each objective's extreme is
     searched (:mod:`formation.pareto_extremes`), then NSGA-II (two
     objectives) or NSGA-III (three or more) starts from the non-dominated
-    designs found so far and spends the rest of the budget.
+    designs found so far, and the last part of the budget refines the front
+    with local steps from its designs (:mod:`formation.pareto_refine`).
 
     Parameters
     ----------
@@ -247,6 +250,9 @@ def run_pareto(scenario, objectives, budget: int, seed: int, pop_size: int = 100
     prefilter : {"none", "stability"}
         ``stability``: designs whose linearisation is unstable count as failed
         evaluations without being simulated (:func:`formation.study.make_prefilter`).
+    refinement : Refinement
+        The part of the budget spent last on local steps from the front
+        (``Refinement(share=0)``: none, NSGA spends the rest).
 
     Returns
     -------
@@ -254,7 +260,11 @@ def run_pareto(scenario, objectives, budget: int, seed: int, pop_size: int = 100
         The front, the problem (its evaluation count) and every batch evaluated.
     """
     from .pareto_extremes import reference_designs, search_extremes
+    from .pareto_refine import check_shares, refine_front
     from .study import make_prefilter
+
+    if extremes.enabled:
+        check_shares(refinement, extremes.shares(len(objectives)))
 
     senses = [next(m.sense for m in scenario.model.all_metrics if m.result_name == o) for o in objectives]
     record = StudyRecord(objectives, senses, scenario.model.settling.result_name)
@@ -273,10 +283,27 @@ def run_pareto(scenario, objectives, budget: int, seed: int, pop_size: int = 100
         search_extremes(problem, record.minimised, len(objectives), extremes, seed, record.batches,
                         on_done=record.mark)
         logged = default_logged(scenario, objectives) if log_objectives is None else list(log_objectives)
-        _evolve(problem, record, pop_size, seed, logged)
+        with phase_budget(problem, budget - refinement.evaluations(budget)):
+            _evolve(problem, record, pop_size, seed, logged)
+        record.mark()
+        refine_front(problem, record, pop_size, seed, refinement)
     except BudgetExhausted:
         record.mark()
     return _front(record, problem.evaluations, reference_point), problem, record
+
+
+@contextmanager
+def phase_budget(problem, limit: int):
+    """``problem`` stops at ``limit`` evaluations inside the block (an exhausted phase ends quietly)."""
+    full = problem.budget
+    problem.budget = min(full, limit)
+    try:
+        yield
+    except BudgetExhausted:
+        if problem.budget == full:  # the study's own budget is spent, not only the phase's
+            raise
+    finally:
+        problem.budget = full
 
 
 def default_logged(scenario, objectives) -> list[str]:

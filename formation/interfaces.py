@@ -81,6 +81,25 @@ class Component:
     def gain_params(cls) -> tuple[Param, ...]:
         return tuple(p for p in cls.params if p.role == "gain")
 
+    def tunable_values(self, params: Params, batch: int) -> dict[str, np.ndarray]:
+        """Every tunable parameter per candidate, as the engine passes them.
+
+        Parameters
+        ----------
+        params : mapping of str to ndarray (B,)
+            Per-candidate values (a design's); a tunable missing from it takes
+            the attribute's value, the scenario's.
+        batch : int
+            ``B``.
+
+        Returns
+        -------
+        dict of str to ndarray, each shape (B,)
+        """
+        return {p.name: (np.asarray(params[p.name], dtype=np.float64) if p.name in params
+                         else np.full(batch, float(getattr(self, p.name))))
+                for p in self.tunable_params()}
+
     def init_state(self, batch: int) -> dict[str, np.ndarray]:
         """Per-candidate state arrays, each with leading dimension ``batch``."""
         return {}
@@ -129,8 +148,10 @@ class StepContext:
         Distance of each agent from each obstacle's core (centre for circles) in m.
     obstacle_direction : ndarray, shape (B, O, A, D)
         Unit vector from the obstacle's core towards each agent.
-    obstacle_radius : ndarray, shape (O,)
-        Distance from core to surface; clearance is ``distance - radius``.
+    obstacle_radius : ndarray, shape (B, O)
+        Each candidate's distance from core to surface (a design may set it);
+        clearance is ``distance - radius``. The constructor also takes ``(O,)``,
+        one radius for every candidate.
     leader_obstacle_distance : ndarray, shape (B,)
         Leader's distance to the nearest obstacle core (``inf`` with none).
     leader_passed : ndarray of bool, shape (B,)
@@ -162,7 +183,7 @@ class StepContext:
     """
 
     #: attributes that are not per-candidate (everything else has leading dimension B)
-    shared = ("step", "t", "obstacle_radius")
+    shared = ("step", "t")
 
     def __init__(self, step, t, positions, velocities, leader_position, leader_velocity,
                  obstacle_distance, obstacle_direction, obstacle_radius, leader_obstacle_distance,
@@ -175,7 +196,10 @@ class StepContext:
         self.leader_velocity = leader_velocity
         self.obstacle_distance = obstacle_distance
         self.obstacle_direction = obstacle_direction
-        self.obstacle_radius = obstacle_radius
+        radius = np.asarray(obstacle_radius, dtype=np.float64)
+        if radius.ndim == 1:            # one radius per obstacle, the same for every candidate
+            radius = np.broadcast_to(radius, (positions.shape[0], radius.shape[0]))
+        self.obstacle_radius = radius
         self.leader_obstacle_distance = leader_obstacle_distance
         self.leader_passed = leader_passed
         self.mode = None
@@ -212,7 +236,7 @@ class StepContext:
     @cached_property
     def clearance(self) -> np.ndarray:
         """Distance from each agent to each obstacle surface, shape (B, O, A)."""
-        return self.obstacle_distance - self.obstacle_radius[None, :, None]
+        return self.obstacle_distance - self.obstacle_radius[:, :, None]
 
     @cached_property
     def leader_offset(self) -> np.ndarray:
@@ -249,12 +273,14 @@ class Dynamics(Component, ABC):
     stability analysis (``formation analyze``, the stability pre-filter),
     :meth:`derivative`: the continuous-time model that :meth:`step`
     discretises. :meth:`derivative_jacobian` is optional (the analysis
-    differentiates :meth:`derivative` numerically without it).
+    differentiates :meth:`derivative` numerically without it). Each receives
+    ``params``: the dynamics' tunable parameters (a drag or a mass a design
+    may set, ``sets: dynamics.NAME``), one value per candidate.
     """
 
     @abstractmethod
     def step(self, positions: np.ndarray, velocities: np.ndarray, acceleration: np.ndarray,
-             dt: float) -> tuple[np.ndarray, np.ndarray]:
+             dt: float, params: Params) -> tuple[np.ndarray, np.ndarray]:
         """Advance by ``dt`` with ``acceleration`` held constant.
 
         Parameters
@@ -262,6 +288,9 @@ class Dynamics(Component, ABC):
         positions, velocities, acceleration : ndarray, shape (B, A, D)
         dt : float
             Step in s.
+        params : mapping of str to ndarray (B,)
+            Every tunable parameter, per candidate (row ``b`` is candidate
+            ``b``'s); read these, not the attributes.
 
         Returns
         -------
@@ -270,7 +299,7 @@ class Dynamics(Component, ABC):
         """
 
     def derivative(self, positions: np.ndarray, velocities: np.ndarray,
-                   acceleration: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+                   acceleration: np.ndarray, params: Params) -> tuple[np.ndarray, np.ndarray]:
         """Continuous-time right-hand side: the model :meth:`step` integrates.
 
         The analysis linearises this (and its Jacobian) round the formation's
@@ -282,6 +311,8 @@ class Dynamics(Component, ABC):
         ----------
         positions, velocities, acceleration : ndarray, shape (B, A, D)
             State and the commanded (limited) acceleration, m, m/s, m/s^2.
+        params : mapping of str to ndarray (B,)
+            Every tunable parameter, per candidate, as :meth:`step` gets them.
 
         Returns
         -------
@@ -292,12 +323,14 @@ class Dynamics(Component, ABC):
                                   f"stability analysis needs its continuous-time model")
 
     def derivative_jacobian(self, positions: np.ndarray, velocities: np.ndarray,
-                            acceleration: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+                            acceleration: np.ndarray,
+                            params: Params) -> tuple[np.ndarray, np.ndarray] | None:
         """Optional analytic derivative of :meth:`derivative` (used by ``formation.analysis``).
 
         With ``n = A * D`` and each candidate's state flattened as
         ``x = [positions.reshape(n), velocities.reshape(n)]`` (row-major over
         agents then axes) and its input as ``u = acceleration.reshape(n)``.
+        ``params`` as for :meth:`derivative`.
 
         Returns
         -------
@@ -368,6 +401,35 @@ class ControllerTerm(Component, ABC):
         return None
 
 
+class StatefulTerm(ControllerTerm):
+    """A controller term with per-candidate state: integral action, filters, observers.
+
+    ``init_state(batch)`` returns the term's state, a dict of writable arrays
+    each leading with ``batch`` (zero at the start, as the compiled loop's
+    ``Packed.state``); the engine keeps it from step to step and compacts it
+    with the batch. :meth:`acceleration` updates it in place, once per
+    control step, and returns the contribution. The stability analysis
+    linearises memoryless terms only and refuses a scenario with one of these.
+    """
+
+    @abstractmethod
+    def acceleration(self, ctx: StepContext, params: Params, state: dict[str, np.ndarray],
+                     dt: float) -> np.ndarray:
+        """Update ``state`` for this step and return the contribution, m/s^2, shape (B, A, D).
+
+        Parameters
+        ----------
+        ctx : StepContext
+            The step (``mode`` set; ``acceleration`` and ``saturated`` not yet).
+        params : mapping of str to ndarray (B,)
+            The term's gains of the active mode and its tunables.
+        state : dict of str to ndarray
+            The term's own per-candidate state (:meth:`init_state`), updated in place.
+        dt : float
+            Step in s: the command is held over it.
+        """
+
+
 class GainSchedule(Component, ABC):
     """Chooses which gain mode is active for each candidate.
 
@@ -394,19 +456,30 @@ class Leader(Component, ABC):
 class Obstacle(Component, ABC):
     """Geometry of one obstacle: a core (a point for a circle) and a radius.
 
-    The surface lies at ``radius`` from the core, so clearance is core distance
-    minus ``radius``. Subclasses set ``self.radius`` (m).
+    The surface lies at the radius from the core, so clearance is core
+    distance minus the radius. Subclasses set ``self.radius`` (m), the
+    scenario's value; one whose radius is a tunable parameter gives every
+    candidate's in :meth:`radius_of`. The geometry may depend on time (a
+    moving obstacle: ``moves = True``); every method gets the time ``t`` and
+    the obstacle's tunable parameters per candidate, ``params``.
     """
 
     radius: float
+    #: the geometry depends on time (``measure`` reads ``t``); traces are then measured row by row
+    moves: ClassVar[bool] = False
 
     @abstractmethod
-    def measure(self, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Core distance and outward unit direction for points.
+    def measure(self, positions: np.ndarray, t: float,
+                params: Params) -> tuple[np.ndarray, np.ndarray]:
+        """Core distance and outward unit direction for points at time ``t``.
 
         Parameters
         ----------
         positions : ndarray, shape (B, N, D)
+        t : float
+            Time in s.
+        params : mapping of str to ndarray (B,)
+            Every tunable parameter, per candidate.
 
         Returns
         -------
@@ -414,14 +487,67 @@ class Obstacle(Component, ABC):
         direction : ndarray, shape (B, N, D)
         """
 
-    def passed(self, position: np.ndarray, velocity: np.ndarray) -> np.ndarray:
-        """Whether a mover at ``position`` with ``velocity`` (B, D) is past the obstacle.
+    def radius_of(self, params: Params, batch: int) -> np.ndarray:
+        """Every candidate's core-to-surface distance, m, shape (B,); constant over a run.
+
+        The default is ``self.radius`` for every candidate; an obstacle with
+        a tunable radius returns ``params["radius"]``.
+        """
+        return np.full(batch, float(self.radius))
+
+    def passed(self, position: np.ndarray, velocity: np.ndarray, t: float,
+               params: Params) -> np.ndarray:
+        """Whether a mover at ``position`` with ``velocity`` (B, D) is past the obstacle at ``t``.
 
         Default: the angle between the core-to-mover direction and the
-        velocity is below 90 degrees.
+        velocity is below 90 degrees, which for a fixed obstacle is "its
+        distance from the core grows". A moving obstacle overrides it with
+        the velocity relative to the core. Returns (B,) bool.
         """
-        _, direction = self.measure(position[:, None, :])
+        _, direction = self.measure(position[:, None, :], t, params)
         return np.sum(direction[:, 0, :] * velocity, axis=-1) > 0.0
+
+    def measure_trace(self, positions: np.ndarray, times: np.ndarray,
+                      params: Params) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`measure` over a recorded run: row ``k`` of ``positions`` at ``times[k]``.
+
+        Parameters
+        ----------
+        positions : ndarray, shape (T, N, D)
+        times : ndarray, shape (T,)
+        params : mapping of str to ndarray (T,)
+            The run's tunables, one row per recorded step.
+
+        Returns
+        -------
+        distance : ndarray, shape (T, N)
+        direction : ndarray, shape (T, N, D)
+        """
+        times = np.asarray(times, dtype=np.float64)
+        if not self.moves:
+            return self.measure(positions, float(times[0]) if len(times) else 0.0, params)
+        rows = [self.measure(positions[k:k + 1], float(t), _row_of(params, k))
+                for k, t in enumerate(times)]
+        if not rows:
+            return self.measure(positions, 0.0, params)
+        return (np.concatenate([d for d, _ in rows], axis=0),
+                np.concatenate([u for _, u in rows], axis=0))
+
+    def passed_trace(self, position: np.ndarray, velocity: np.ndarray, times: np.ndarray,
+                     params: Params) -> np.ndarray:
+        """:meth:`passed` over a recorded run, (T,) bool (not latched); arguments as
+        :meth:`measure_trace`, ``position`` and ``velocity`` (T, D)."""
+        times = np.asarray(times, dtype=np.float64)
+        if not self.moves:
+            return self.passed(position, velocity, float(times[0]) if len(times) else 0.0, params)
+        return np.array([bool(self.passed(position[k:k + 1], velocity[k:k + 1], float(t),
+                                          _row_of(params, k))[0])
+                         for k, t in enumerate(times)], dtype=bool)
+
+
+def _row_of(params: Params, k: int) -> dict[str, np.ndarray]:
+    """Row ``k`` of every array of ``params``, as a batch of one."""
+    return {name: values[k:k + 1] for name, values in params.items()}
 
 
 class Limits(Component, ABC):

@@ -108,8 +108,8 @@ def run_pareto_seeds(scenario, objectives, budget: int, seeds, pop_size: int = 1
         Each objective in its own sense (default: just worse than every
         feasible point of every seed).
     **options
-        ``spec``, ``executor``, ``initial``, ``extremes``, ``log_objectives``
-        of :func:`formation.front.run_pareto`.
+        ``spec``, ``executor``, ``initial``, ``extremes``, ``log_objectives``,
+        ``prefilter``, ``refinement`` of :func:`formation.front.run_pareto`.
 
     Returns
     -------
@@ -166,6 +166,8 @@ def plain_options(options: dict) -> dict:
         plain["extremes"] = options["extremes"].as_dict()
     if options.get("log_objectives"):
         plain["log_objectives"] = list(options["log_objectives"])
+    if options.get("refinement") is not None and options["refinement"].share > 0:
+        plain["refinement"] = options["refinement"].as_dict()
     if options.get("prefilter", "none") != "none":  # absent otherwise: earlier runs stay resumable
         plain["prefilter"] = options["prefilter"]
     return plain

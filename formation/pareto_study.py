@@ -26,7 +26,8 @@ def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds
            pop_size: int = 100, constraints=(), initial_from=(), extremes: str = "cmaes",
            extreme_share=None, options: dict | None = None, prefilter: str = "none",
            log_objectives=None, reference_point=None, marks=(), robust=None, draws=None,
-           draw_seed=None, max_failure_rate=None, executor=None, out=None, progress=None) -> dict:
+           draw_seed=None, max_failure_rate=None, executor=None, out=None, progress=None,
+           refine_share=None) -> dict:
     """The non-dominated front of ``objectives`` (what ``formation pareto --json`` prints).
 
     Parameters
@@ -57,6 +58,9 @@ def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds
         The study's directory (with ``seeds > 1``: ``out/seed-S`` per seed).
     progress : callable, optional
         A problem listener (``listener(problem, evaluation, first_index)``).
+    refine_share : float, optional
+        Part of the budget spent last on local steps from the front (0: none;
+        default: :class:`~formation.pareto_refine.Refinement`'s).
 
     Returns
     -------
@@ -64,6 +68,7 @@ def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds
     """
     from .front import resolve_objectives
     from .pareto_extremes import ExtremeSearch, default_shares, designs_from_runs
+    from .pareto_refine import Refinement
     from .studies import robust_objective
 
     names = list(objectives) if objectives else list(scenario.objective.objectives)
@@ -79,9 +84,10 @@ def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds
     search = ExtremeSearch(extremes, default_shares(len(metrics)) if extreme_share is None
                            else tuple(extreme_share), dict(options or {}))
     search.shares(len(metrics))
+    refinement = Refinement() if refine_share is None else Refinement(share=float(refine_share))
     study = {"spec": robust_objective(scenario, robust, draws, draw_seed, max_failure_rate),
              "initial": designs_from_runs(initial_from, scenario), "extremes": search,
-             "log_objectives": logged}
+             "log_objectives": logged, "refinement": refinement}
     if prefilter != "none":  # absent otherwise: earlier run directories stay resumable
         study["prefilter"] = prefilter
     out = None if out is None else Path(out)

@@ -5,7 +5,8 @@ Works on what ``simulate``, ``optimize``, ``compare``, ``reproduce`` and
 the resolved scenario, the results table (every number taken from the
 run's JSON; each cell carries the exact value in ``data-value``), every
 figure of the directory embedded as a ``data:`` URI, and a safety summary
-(closest approaches and when, saturation, peak speed against the limit).
+(closest approaches and when, saturation, peak speed against the limit, and
+when the safety filter acted).
 
 The safety summary comes from ``safety.json`` when the command wrote one;
 for a ``simulate`` directory it is computed from ``result.json`` (values)
@@ -99,7 +100,14 @@ def _scenario_file(path: Path, kind: str, results) -> Path | None:
 # -- safety ------------------------------------------------------------------------------
 
 def safety_sections(run: RunDirectory) -> list[tuple[str, dict, str]]:
-    """``(title, summary, provenance)`` for each safety summary of the run."""
+    """``(title, summary, provenance)`` for each safety summary of the run (computed once per
+    :class:`RunDirectory`: a pareto run's is a simulation)."""
+    if getattr(run, "_safety", None) is None:
+        run._safety = _safety_sections(run)
+    return run._safety
+
+
+def _safety_sections(run: RunDirectory) -> list[tuple[str, dict, str]]:
     sections = []
     for file in sorted(run.path.rglob("safety.json")):
         summary = json.loads(file.read_text(encoding="utf-8"))
@@ -167,11 +175,12 @@ def render(run: RunDirectory) -> str:
     return "\n".join(parts)
 
 
-def write_report(path: Path, out: Path | None = None) -> Path:
-    """Write the report of run directory ``path`` to ``out`` (default ``path/report.html``)."""
+def write_report(path: Path, out: Path | None = None, run: RunDirectory | None = None) -> Path:
+    """Write the report of run directory ``path`` to ``out`` (default ``path/report.html``);
+    ``run``: ``read_run(path)`` when the caller has it."""
     from .output import write_text
 
-    run = read_run(path)
+    run = read_run(path) if run is None else run
     target = Path(out) if out is not None else run.path / "report.html"
     write_text(target, render(run))
     return target
@@ -274,6 +283,7 @@ def _safety_section(run: RunDirectory) -> str:
     for title, summary, provenance in sections:
         parts.append(f"<h3>{_e(title)}</h3><p><small>{_e(provenance)}</small></p>")
         parts.append(_safety_table(summary))
+        parts.append(_filter_intervals(summary.get("filter")))
     return "".join(parts)
 
 
@@ -299,9 +309,57 @@ def _safety_table(s: dict) -> str:
         rows.append(("peak speed", _cell(speed["value"], "peak_speed"),
                      f"agent {speed['agent']} at t = {speed['time']:.1f} s",
                      _verdict(speed["value"], speed.get("limit"), "ceiling")))
+    rows += _filter_rows(s.get("filter"))
     body = "".join(f"<tr><th>{_e(a)}</th>{b}<td>{_e(c)}</td><td>{d}</td></tr>" for a, b, c, d in rows)
     return ("<table class='safety'><tr><th>quantity</th><th>value (m, m/s, count)</th><th>who and when</th>"
             f"<th>against the limit</th></tr>{body}</table>")
+
+
+def _filter_rows(f: dict | None) -> list[tuple]:
+    """The safety table's rows of what the filter did (none without a filter)."""
+    from .figures.filter_activity import describe
+
+    if not f:
+        return []
+    if not f.get("recorded", True):
+        return [("safety filter", "<td data-key='filter_active_steps'>-</td>",
+                 "not recorded: this run's trajectory was written without the filter's record",
+                 "simulate again to see when it acted")]
+    rows = [("safety filter active", _cell(f["active_steps"], "filter_active_steps"), describe(f),
+             "<span class='ok'>never needed</span>" if f["never"]
+             else _e(f"first at t = {f['first']:.1f} s, last at t = {f['last']:.1f} s"))]
+    if not f["never"]:
+        peak = f["peak_change"]
+        mean = f.get("mean_change")
+        rows.append(("largest change the filter made", _cell(peak["value"], "filter_peak_change"),
+                     f"agent {peak['agent']} at t = {peak['time']:.1f} s",
+                     _e(f"m/s^2; mean {mean:.3g} over the changed agent-steps"
+                        if mean is not None else "m/s^2")))
+        agents = ", ".join(f"{i + 1}: {n}" for i, n in enumerate(f["agent_steps"]))
+        rows.append(("agent-steps changed", _cell(sum(f["agent_steps"]), "filter_agent_steps"),
+                     f"per agent {agents}", ""))
+    if f.get("infeasible_steps"):
+        worst = f["peak_infeasibility"]
+        rows.append(("steps with a barrier it could not keep", _cell(f["infeasible_steps"],
+                                                                    "filter_infeasible_steps"),
+                     f"largest violation {worst['value']:.3g} m/s^2, agent {worst['agent']} at "
+                     f"t = {worst['time']:.1f} s", "<span class='warn'>infeasible</span>"))
+    low = f.get("min_barrier")
+    if low:
+        rows.append(("lowest barrier (m, below 0: inside a margin)", _cell(low["value"], "min_barrier"),
+                     f"at t = {low['time']:.1f} s", _verdict(low["value"], 0.0, "floor")))
+    return rows
+
+
+def _filter_intervals(f: dict | None) -> str:
+    """Every interval in which the filter acted, as a table (folded)."""
+    if not f or not f.get("intervals"):
+        return ""
+    body = "".join(f"<tr><td class='num'>{a:.1f}</td><td class='num'>{b:.1f}</td>"
+                   f"<td class='num'>{n}</td></tr>" for a, b, n in f["intervals"])
+    return (f"<details class='filter-intervals'><summary>When the safety filter acted "
+            f"({len(f['intervals'])} intervals of consecutive steps)</summary><table><tr><th>from t [s]</th>"
+            f"<th>to t [s] (last step)</th><th>steps</th></tr>{body}</table></details>")
 
 
 def _verdict(value, limit, sense: str) -> str:

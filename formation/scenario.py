@@ -27,7 +27,7 @@ from .frozen import freeze
 from .initial import build_initial
 from .interfaces import SettlingMetric
 from .objective import parse_objective
-from .overrides import apply_overrides
+from .overrides import apply_overrides, split_path
 from .params import REQUIRED, Param
 from .suggest import suggest
 from .uncertainty import inline_samples, parse_uncertainty
@@ -189,6 +189,9 @@ class Scenario:
         batch = design.shape[0]
         model = self.model
         params = CandidateParams()
+        params.components["dynamics"] = _tunables(model.dynamics, batch)
+        for i, obstacle in enumerate(model.obstacles):
+            params.components[f"obstacles[{i}]"] = _tunables(obstacle, batch)
         for term_id, term in model.terms.items():
             params.components[f"terms.{term_id}"] = _tunables(term, batch)
             params.gains[term_id] = {
@@ -222,15 +225,18 @@ class Scenario:
 
 
 def _tunables(component, batch: int) -> dict[str, np.ndarray]:
-    return {p.name: np.full(batch, float(getattr(component, p.name)))
-            for p in component.tunable_params()}
+    return component.tunable_values({}, batch)
 
 
 def _write_target(tree: dict, var: DesignVariable, value: float) -> None:
-    parts = var.sets.split(".")
+    parts = split_path(var.sets)         # obstacles[0].radius -> obstacles, 0, radius
     node = tree
     for part in parts[:-1]:
-        node = node.setdefault(part, {}) if isinstance(node, dict) else node
+        child = node[part] if isinstance(node, list) else node.setdefault(part, {})
+        if isinstance(child, str):          # a component given by its kind alone
+            child = {"kind": child}
+            node[part] = child
+        node = child
     last = parts[-1]
     if var.target.component == "gains" and isinstance(node.get(last), dict):
         node[last][var.target.name] = value

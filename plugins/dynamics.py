@@ -7,7 +7,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from formation.interfaces import Dynamics
+from formation.interfaces import Dynamics, column
 from formation.kernels import DynamicsKernels, NoKernel, Packed
 from formation.params import Param
 
@@ -23,72 +23,65 @@ class DoubleIntegrator(Dynamics):
         ``rk4``: classical fourth-order Runge-Kutta with the input held; on
         the drag-free model it equals ``zoh`` up to rounding.
     drag : float, 1/s
-        Linear drag coefficient; 0 (the paper) for none.
+        Linear drag coefficient; 0 (the paper) for none. Tunable: a design
+        may set it per candidate (``sets: dynamics.drag``).
     """
 
     params = (
         Param("integrator", "-", "zoh: exact held-input update; rk4: Runge-Kutta 4", "zoh",
               kind="str", choices=("zoh", "rk4")),
-        Param("drag", "1/s", "linear drag coefficient (0: none)", 0.0, lower=0.0),
+        Param("drag", "1/s", "linear drag coefficient (0: none)", 0.0, lower=0.0,
+              role="tunable"),
     )
     #: configurations formation.testing checks
     conformance_params: ClassVar = [{}, {"integrator": "rk4"}, {"drag": 0.5},
                                     {"integrator": "rk4", "drag": 0.5}]
 
-    kernels = DynamicsKernels(step="formation.plugins.dynamics_kernels:double_integrator")
+    kernels = DynamicsKernels(step="formation.plugins.dynamics_kernels:double_integrator",
+                              start="formation.plugins.dynamics_kernels:hold_coefficients")
 
     def kernel_pack(self, layout):
-        """(integrator, drag, decay, phi1, phi2, dt/2, dt/6, dt^2/2), as :meth:`step` computes them."""
-        dt, drag = float(layout.dt), float(self.drag)
-        if self.integrator == "rk4":
-            kind = 2.0
-        elif self.integrator != "zoh":
+        """(integrator, dt, dt/2, dt/6, dt^2/2); ``state``: the candidate's exact-hold coefficients
+        (decay, phi1, phi2), computed from its drag by the ``start`` kernel as :meth:`step` does."""
+        dt = float(layout.dt)
+        if self.integrator not in ("zoh", "rk4"):
             raise NoKernel(f"integrator={self.integrator!r}")
-        else:
-            kind = 0.0 if drag == 0.0 else 1.0
-        decay = phi1 = phi2 = 0.0
-        if kind == 1.0:
-            decay = math.exp(-drag * dt)             # as step()
-            phi1 = (1.0 - decay) / drag
-            phi2 = (dt - phi1) / drag
-        return Packed([kind, drag, decay, phi1, phi2, 0.5 * dt, dt / 6.0, dt * dt / 2.0])
+        kind = 2.0 if self.integrator == "rk4" else 0.0
+        return Packed([kind, dt, 0.5 * dt, dt / 6.0, dt * dt / 2.0], state=3)
 
     @property
     def conformance_dissipative(self) -> bool:
         """With drag, zero input does not keep velocity (read by formation.testing)."""
         return self.drag > 0.0
 
-    def step(self, positions, velocities, acceleration, dt):
+    def step(self, positions, velocities, acceleration, dt, params):
+        drag = np.asarray(params["drag"], dtype=np.float64)
         if self.integrator == "rk4":
-            return self._rk4(positions, velocities, acceleration, dt)
-        if self.drag == 0.0:
+            return self._rk4(positions, velocities, acceleration, dt, column(drag))
+        if not drag.any():                       # every candidate drag-free
             return (positions + velocities * dt + acceleration * (dt * dt / 2.0),
                     velocities + acceleration * dt)
-        c = self.drag
-        decay = math.exp(-c * dt)
-        phi1 = (1.0 - decay) / c                 # integral of e^{-c s} over the step
-        phi2 = (dt - phi1) / c                   # integral of phi1(s)
+        decay, phi1, phi2 = (column(c) for c in hold_coefficients(drag, dt))
         return (positions + velocities * phi1 + acceleration * phi2,
                 velocities * decay + acceleration * phi1)
 
-    def derivative(self, positions, velocities, acceleration):
+    def derivative(self, positions, velocities, acceleration, params):
         """``(v, u - drag * v)``: the model both integrators discretise."""
-        return velocities, acceleration - self.drag * velocities
+        return velocities, acceleration - column(np.asarray(params["drag"])) * velocities
 
-    def derivative_jacobian(self, positions, velocities, acceleration):
+    def derivative_jacobian(self, positions, velocities, acceleration, params):
         batch, agents, dim = positions.shape
         n = agents * dim
         eye = np.eye(n)
+        drag = np.broadcast_to(np.asarray(params["drag"], dtype=np.float64), (batch,))
         d_state = np.zeros((batch, 2 * n, 2 * n))
         d_state[:, :n, n:] = eye
-        d_state[:, n:, n:] = -self.drag * eye
+        d_state[:, n:, n:] = -drag[:, None, None] * eye
         d_input = np.zeros((batch, 2 * n, n))
         d_input[:, n:, :] = eye
         return d_state, d_input
 
-    def _rk4(self, r, v, u, dt):
-        c = self.drag
-
+    def _rk4(self, r, v, u, dt, c):
         def f(vel):
             return vel, u - c * vel
 
@@ -98,3 +91,37 @@ class DoubleIntegrator(Dynamics):
         k4r, k4v = f(v + dt * k3v)
         return (r + dt / 6.0 * (k1r + 2.0 * k2r + 2.0 * k3r + k4r),
                 v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v))
+
+
+def hold_coefficients(drag: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The exact held-input update's coefficients of every candidate's drag.
+
+    ``r' = r + v phi1 + u phi2``, ``v' = v decay + u phi1`` with ``decay =
+    exp(-c dt)``, ``phi1 = (1 - decay) / c`` (the integral of ``e^{-c s}``
+    over the step) and ``phi2 = (dt - phi1) / c``; a drag-free candidate gets
+    ``(1, dt, dt^2 / 2)``, whose update is the drag-free one bit for bit.
+    Each distinct drag is computed once with :func:`math.exp` (numpy's
+    ``exp`` may differ from it, and from the compiled kernel, in the last bit).
+
+    Parameters
+    ----------
+    drag : ndarray, shape (B,)
+        1/s.
+    dt : float
+        s.
+
+    Returns
+    -------
+    decay, phi1, phi2 : ndarray, shape (B,) each
+    """
+    values, inverse = np.unique(np.asarray(drag, dtype=np.float64), return_inverse=True)
+    table = np.empty((len(values), 3))
+    for k, c in enumerate(values.tolist()):
+        if c == 0.0:
+            table[k] = (1.0, dt, dt * dt / 2.0)
+            continue
+        decay = math.exp(-c * dt)
+        phi1 = (1.0 - decay) / c
+        table[k] = (decay, phi1, (dt - phi1) / c)
+    rows = table[inverse.reshape(-1)]
+    return rows[:, 0], rows[:, 1], rows[:, 2]

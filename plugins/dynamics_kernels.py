@@ -1,17 +1,37 @@
-"""Kernel of :class:`formation.plugins.dynamics.DoubleIntegrator` (zero-order hold, with or
+"""Kernels of :class:`formation.plugins.dynamics.DoubleIntegrator` (zero-order hold, with or
 without drag, or RK4), on the contract of :mod:`formation.kernels`.
 
-``data``: the integrator (0 zoh, 1 zoh with drag, 2 rk4), then drag, the
-exact-hold coefficients (decay, phi1, phi2) and RK4's dt/2, dt/6 and dt^2/2,
-computed by :meth:`DoubleIntegrator.kernel_pack` exactly as its numpy method does.
+``data``: the integrator (0 zoh, 2 rk4), then dt, RK4's dt/2 and dt/6, and dt^2/2,
+computed by :meth:`DoubleIntegrator.kernel_pack` exactly as its numpy method
+does; ``tune``: the candidate's drag; ``state``: its exact-hold coefficients
+(decay, phi1, phi2), written once by :func:`hold_coefficients` as
+:func:`formation.plugins.dynamics.hold_coefficients` computes them.
 """
 
 from __future__ import annotations
 
+import math
+
 from formation.kernels import kernel
 
-ZOH, ZOH_DRAG, RK4 = 0.0, 1.0, 2.0
-KIND, DRAG, DECAY, PHI1, PHI2, HALF_DT, SIXTH_DT, DT2_HALF = range(8)
+ZOH, RK4 = 0.0, 2.0
+KIND, DT, HALF_DT, SIXTH_DT, DT2_HALF = range(5)
+DECAY, PHI1, PHI2 = range(3)
+
+
+@kernel
+def hold_coefficients(data, tune, state):
+    """Once per candidate: ``exp(-c dt)``, ``(1 - decay) / c``, ``(dt - phi1) / c`` of its drag
+    ``c = tune[0]``, if it has drag (the zoh update reads them)."""
+    c = tune[0]
+    if data[KIND] != ZOH or c == 0.0:
+        return
+    dt = data[DT]
+    decay = math.exp(-c * dt)
+    phi1 = (1.0 - decay) / c
+    state[DECAY] = decay
+    state[PHI1] = phi1
+    state[PHI2] = (dt - phi1) / c
 
 
 @kernel
@@ -19,17 +39,17 @@ def double_integrator(data, tune, state, dt, r, v, a, r_next, v_next):
     """Every agent's next position and velocity with ``a`` held over ``dt``."""
     n_agents, dim = r.shape
     kind = data[KIND]
+    c = tune[0]
     for i in range(n_agents):
         for d in range(dim):
             ri, vi, ui = r[i, d], v[i, d], a[i, d]
-            if kind == ZOH:
+            if kind == ZOH and c == 0.0:
                 r_next[i, d] = ri + vi * dt + ui * data[DT2_HALF]
                 v_next[i, d] = vi + ui * dt
-            elif kind == ZOH_DRAG:
-                r_next[i, d] = ri + vi * data[PHI1] + ui * data[PHI2]
-                v_next[i, d] = vi * data[DECAY] + ui * data[PHI1]
+            elif kind == ZOH:
+                r_next[i, d] = ri + vi * state[PHI1] + ui * state[PHI2]
+                v_next[i, d] = vi * state[DECAY] + ui * state[PHI1]
             else:
-                c = data[DRAG]
                 half = data[HALF_DT]
                 k1r = vi
                 k1v = ui - c * vi

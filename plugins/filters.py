@@ -100,7 +100,7 @@ class CBF(SafetyFilter):
         r = np.zeros((1, 1, 3))
         v = np.array([[[1.0, -2.0, 0.5]]])
         u = np.array([[[0.3, 0.7, -1.1]]])
-        r1, v1 = dynamics.step(r, v, u, dt)
+        r1, v1 = dynamics.step(r, v, u, dt, dynamics.tunable_values({}, 1))
         if not (np.allclose(r1, v * dt + u * (dt * dt / 2.0), rtol=1e-9, atol=1e-12)
                 and np.allclose(v1, v + u * dt, rtol=1e-9, atol=1e-12)):
             raise ValueError(f"the dynamics {dynamics.display_name()} is not a drag-free double "

@@ -210,7 +210,7 @@ class OlfatiSaberBeta(ControllerTerm):
         n = to_beta / np.sqrt(1.0 + eps * gap * gap)[..., None]
         push = np.sum(phi[..., None] * n, axis=1)
         v = ctx.velocities[:, None, :, :]                # (B, 1, A, D)
-        mu = ctx.obstacle_radius[None, :, None] / core
+        mu = ctx.obstacle_radius[:, :, None] / core
         normal = np.sum(outward * v, axis=-1, keepdims=True) * outward
         beta_velocity = mu[..., None] * (v - normal)     # ph_ik
         damping = np.sum(weight[..., None] * (beta_velocity - v), axis=1)

@@ -15,6 +15,7 @@ import numpy as np
 
 from formation.interfaces import ControllerTerm, column
 from formation.kernels import NoKernel, Packed, TermKernels
+from formation.kernels.npmath import is_whole_power, whole_power
 from formation.params import Param
 
 
@@ -252,15 +253,23 @@ class ObstaclePowerRepulsion(ControllerTerm):
         """(power, measured from the surface); ``scratch`` holds a step's strengths (A, O)."""
         if self.measure not in ("center", "surface"):
             raise NoKernel(f"measure={self.measure!r}")
-        return Packed([self.power, 1.0 if self.measure == "surface" else 0.0],
+        return Packed([self.power, 1.0 if self.measure == "surface" else 0.0,
+                       1.0 if is_whole_power(self.power) else 0.0],
                       scratch=layout.agents * layout.obstacles)
+
+    def strength(self, distance: np.ndarray, reach: np.ndarray) -> np.ndarray:
+        """``(reach / distance) ** power``, by repeated squaring for a whole power (the same
+        products on every machine, and in the kernel), else numpy's ``**``."""
+        if is_whole_power(self.power):
+            return whole_power(reach / distance, int(self.power))
+        return (reach / distance) ** self.power
 
     def acceleration(self, ctx, params):
         distance = ctx.obstacle_distance
         if self.measure == "surface":
             distance = ctx.clearance
         reach = params["reach"][:, None, None]
-        strength = (reach / distance) ** self.power
+        strength = self.strength(distance, reach)
         push = np.sum(ctx.obstacle_direction * strength[..., None], axis=1)
         return column(params["gain"]) * push
 
@@ -283,7 +292,7 @@ class ObstaclePowerRepulsion(ControllerTerm):
             return None
         distance = ctx.clearance if self.measure == "surface" else core_distance
         reach = params["reach"][:, None, None]
-        strength = (reach / distance) ** self.power                               # (B, O, A)
+        strength = self.strength(distance, reach)                               # (B, O, A)
         eye = np.eye(dim)
         outer = direction[..., :, None] * direction[..., None, :]
         turn = (eye - outer) / core_distance[..., None, None]

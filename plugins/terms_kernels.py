@@ -14,7 +14,7 @@ import math
 import numpy as np
 
 from formation.kernels import kernel
-from formation.kernels.npmath import array_power
+from formation.kernels.npmath import array_power, whole_power_of
 
 
 @kernel
@@ -103,19 +103,24 @@ def velocity_match(i, gain, data, tune, velocities, leader_velocity):
 @kernel
 def obstacle_strengths(data, tune, scratch, obstacle_distance, obstacle_radius, power_workspace):
     """:class:`ObstaclePowerRepulsion`, once a step: ``(reach / d) ** power`` of every agent and
-    obstacle into ``scratch[i * O + o]``; ``data`` = (power, surface), ``tune`` = (reach,)."""
+    obstacle into ``scratch[i * O + o]``; ``data`` = (power, surface, whole power),
+    ``tune`` = (reach,)."""
     n_obs, n_agents = obstacle_distance.shape
     n = n_agents * n_obs
     if n == 0:
         return
-    reach, power, surface = tune[0], data[0], data[1] != 0.0
+    reach, power, surface, whole = tune[0], data[0], data[1] != 0.0, data[2] != 0.0
     for i in range(n_agents):
         for o in range(n_obs):
             dist = obstacle_distance[o, i]
             if surface:
                 dist = dist - obstacle_radius[o]
-            scratch[i * n_obs + o] = reach / dist
-    array_power(power_workspace, scratch, n, power)
+            if whole:
+                scratch[i * n_obs + o] = whole_power_of(reach / dist, int(power))
+            else:
+                scratch[i * n_obs + o] = reach / dist
+    if not whole:
+        array_power(power_workspace, scratch, n, power)
 
 
 @kernel

@@ -64,7 +64,8 @@ def own_linearize(scenario, offsets, design=FMINCON):
         w = x[n:].reshape(1, agents, dim)
         total = loop.acceleration(rho[:, None], w[:, None])[:, 0] + u.reshape(1, agents, dim)
         total, _ = model.limits.limit(total, lv + w)
-        dr_dt, dv_dt = model.dynamics.derivative(lr + rho, lv + w, total)
+        dr_dt, dv_dt = model.dynamics.derivative(lr + rho, lv + w, total,
+                                                 model.dynamics.tunable_values({}, 1))
         return np.concatenate([(dr_dt - lv).ravel(), dv_dt.ravel()])
 
     system = control.nlsys(update, None, states=2 * n, inputs=n, outputs=2 * n)
@@ -109,13 +110,14 @@ def test_double_integrator_derivative_is_what_step_integrates(integrator, drag):
     rng = np.random.default_rng(3)
     r, v, u = (rng.normal(size=(2, 3, 2)) for _ in range(3))
     dt = 0.1
+    own = dynamics.tunable_values({}, len(r))
 
     def rhs(t, x):
-        dr, dv = dynamics.derivative(x[:12].reshape(r.shape), x[12:].reshape(v.shape), u)
+        dr, dv = dynamics.derivative(x[:12].reshape(r.shape), x[12:].reshape(v.shape), u, own)
         return np.concatenate([dr.ravel(), dv.ravel()])
 
     sol = solve_ivp(rhs, (0.0, dt), np.concatenate([r.ravel(), v.ravel()]), rtol=1e-12, atol=1e-14)
-    r1, v1 = dynamics.step(r, v, u, dt)
+    r1, v1 = dynamics.step(r, v, u, dt, own)
     tol = 1e-11 if integrator == "zoh" else 1e-7        # rk4: its own truncation error
     assert np.allclose(np.concatenate([r1.ravel(), v1.ravel()]), sol.y[:, -1], atol=tol, rtol=0)
 
@@ -126,7 +128,7 @@ def test_double_integrator_jacobian_matches_central_differences():
     dynamics = DoubleIntegrator(drag=0.7)
     rng = np.random.default_rng(4)
     r, v, u = (rng.normal(size=(2, 3, 2)) for _ in range(3))
-    analytic = dynamics.derivative_jacobian(r, v, u)
+    analytic = dynamics.derivative_jacobian(r, v, u, dynamics.tunable_values({}, len(r)))
     numeric = AnalysisPlant(dynamics, np.zeros(2), np.zeros(2), 0.1)._numeric_jacobian(r, v, u)
     for ours, theirs in zip(analytic, numeric):
         assert ours.shape == theirs.shape
@@ -211,21 +213,21 @@ class QuadraticDrag(Dynamics):
 
     params = (Param("k", "1/m", "quadratic drag coefficient", 0.02, lower=0.0),)
 
-    def derivative(self, positions, velocities, acceleration):
+    def derivative(self, positions, velocities, acceleration, params):
         speed = np.linalg.norm(velocities, axis=-1, keepdims=True)
         return velocities, acceleration - self.k * speed * velocities
 
-    def step(self, positions, velocities, acceleration, dt):
-        dr, dv = self.derivative(positions, velocities, acceleration)
+    def step(self, positions, velocities, acceleration, dt, params):
+        dr, dv = self.derivative(positions, velocities, acceleration, params)
         mid_v = velocities + 0.5 * dt * dv
-        dr, dv = self.derivative(positions + 0.5 * dt * dr, mid_v, acceleration)
+        dr, dv = self.derivative(positions + 0.5 * dt * dr, mid_v, acceleration, params)
         return positions + dt * dr, velocities + dt * dv
 
 
 class QuadraticDragAnalytic(QuadraticDrag):
     """The same with its analytic Jacobian."""
 
-    def derivative_jacobian(self, positions, velocities, acceleration):
+    def derivative_jacobian(self, positions, velocities, acceleration, params):
         batch, agents, dim = velocities.shape
         n = agents * dim
         speed = np.linalg.norm(velocities, axis=-1)[..., None, None]
@@ -243,7 +245,7 @@ class QuadraticDragAnalytic(QuadraticDrag):
 
 
 class StepOnly(Dynamics):
-    def step(self, positions, velocities, acceleration, dt):
+    def step(self, positions, velocities, acceleration, dt, params):
         return positions + velocities * dt, velocities + acceleration * dt
 
 

@@ -36,6 +36,47 @@ def test_choose_prefers_compiled_and_honours_names_and_the_environment(monkeypat
         choose(model, "cuda")
 
 
+def test_auto_runs_a_small_batch_on_numpy_until_the_driver_is_compiled(monkeypatch):
+    from formation import backends, fast
+
+    model = formation.load_scenario("paper").model
+    monkeypatch.delenv("FORMATION_ENGINE", raising=False)
+    monkeypatch.setattr(fast, "ready", lambda m: False)       # as in a fresh environment
+    assert isinstance(choose(model, batch=1), NumpyBackend)
+    assert isinstance(choose(model, batch=backends.SMALL_BATCH), NumpyBackend)
+    assert isinstance(choose(model, batch=backends.SMALL_BATCH + 1), CompiledBackend)
+    assert isinstance(choose(model), CompiledBackend)              # no batch given: compiled
+    assert isinstance(choose(model, "compiled", batch=1), CompiledBackend)   # a name decides
+    monkeypatch.setattr(fast, "ready", lambda m: True)
+    assert isinstance(choose(model, batch=1), CompiledBackend)
+
+
+def test_only_a_one_off_simulation_skips_the_compile(monkeypatch):
+    from formation import fast
+
+    scenario = formation.load_scenario("paper")
+    monkeypatch.delenv("FORMATION_ENGINE", raising=False)
+    monkeypatch.setattr(fast, "ready", lambda m: False)
+    used = []
+    for cls in (NumpyBackend, CompiledBackend):
+        original = cls.run
+        monkeypatch.setattr(cls, "run", lambda self, *a, _o=original, **k: used.append(self.name)
+                            or _o(self, *a, **k))
+    one_off = formation.simulate(scenario, FMINCON, one_off=True)
+    repeated = formation.simulate(scenario, FMINCON)        # an optimiser's call: compiled
+    assert used == ["numpy", "compiled"]
+    assert one_off.settling_time[0] == repeated.settling_time[0] == pytest.approx(34.0)
+
+
+def test_a_compiled_driver_is_ready():
+    from formation import fast
+
+    scenario = formation.load_scenario("paper")
+    fast.warmup(scenario.model)
+    assert fast.ready(scenario.model)
+    assert not fast.ready(formation.load_scenario("olfati-vs-paper").model)   # no kernels
+
+
 def test_a_model_without_kernels_falls_back_or_is_refused_by_name():
     model = formation.load_scenario("olfati-vs-paper").model
     assert CompiledBackend().unsupported(model)

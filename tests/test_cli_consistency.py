@@ -277,17 +277,19 @@ def test_the_note_looks_at_the_driver_the_run_uses(paper):
     module, _ = drivers.loop_for(paper.model)
     one = paper.candidate_params(paper.design.initial[None, :])
     two = paper.candidate_params(np.repeat(paper.design.initial[None, :], 2, axis=0))
-    assert compile_note.run_drivers(paper.model, one) == [module.run_serial]
-    assert compile_note.run_drivers(paper.model, two, 2) == [module.run_parallel]
-    assert compile_note.run_drivers(paper.model, two, 1) == [module.run_serial]
+    assert compile_note.run_drivers(paper.model, one) == [module.run_batch]
+    assert compile_note.run_drivers(paper.model, two, 2) == [module.run_batch]
+    assert compile_note.warm_drivers(paper.model) == [module.run_batch]
 
 
 def test_a_driver_in_memory_will_not_compile(paper):
     from formation.fast import drivers
 
-    formation.simulate(paper, None)   # compiles or loads the serial driver
+    from formation import fast
+
+    fast.warmup(paper.model)   # compiles or loads the driver
     module, _ = drivers.loop_for(paper.model)
-    assert compile_note.will_compile([module.run_serial]) is False
+    assert compile_note.will_compile([module.run_batch]) is False
 
 
 def test_cli_registers_the_compile_note_only_on_a_terminal(monkeypatch):

@@ -338,7 +338,7 @@ def test_update_returning_a_value():
 
 def test_dynamics_in_place():
     class InPlace(DoubleIntegrator):
-        def step(self, positions, velocities, acceleration, dt):
+        def step(self, positions, velocities, acceleration, dt, params):
             positions += velocities * dt
             return positions, velocities + acceleration * dt
     fails(InPlace, "step mutated its input positions")
@@ -346,14 +346,14 @@ def test_dynamics_in_place():
 
 def test_dynamics_returning_its_input():
     class Lazy(DoubleIntegrator):
-        def step(self, positions, velocities, acceleration, dt):
+        def step(self, positions, velocities, acceleration, dt, params):
             return positions + velocities * dt, velocities
     fails(Lazy, "returned velocities sharing memory with its input velocities")
 
 
 def test_dynamics_losing_velocity():
     class Sticky(DoubleIntegrator):
-        def step(self, positions, velocities, acceleration, dt):
+        def step(self, positions, velocities, acceleration, dt, params):
             return positions + velocities * dt, velocities * 0.9 + acceleration * dt
     fails(Sticky, "zero input must keep velocity", params={})
 
@@ -386,23 +386,23 @@ def test_leader_reusing_its_buffer():
 
 def test_obstacle_direction_not_unit():
     class Loose(Circle):
-        def measure(self, positions):
-            distance, direction = super().measure(positions)
+        def measure(self, positions, t, params):
+            distance, direction = super().measure(positions, t, params)
             return distance, direction * 2.0
     fails(Loose, "must be unit vectors")
 
 
 def test_obstacle_direction_inwards():
     class Inward(Circle):
-        def measure(self, positions):
-            distance, direction = super().measure(positions)
+        def measure(self, positions, t, params):
+            distance, direction = super().measure(positions, t, params)
             return distance, -direction
     fails(Inward, "points towards the core")
 
 
 def test_obstacle_without_radius():
     class NoRadius(Obstacle):
-        def measure(self, positions):
+        def measure(self, positions, t, params):
             return np.ones(positions.shape[:2]), np.zeros_like(positions)
     fails(NoRadius, "radius must be a finite number")
 
@@ -441,7 +441,7 @@ def test_check_returning_ints():
 
 def test_third_party_dynamics_and_metric_pass():
     class Euler(Dynamics):
-        def step(self, positions, velocities, acceleration, dt):
+        def step(self, positions, velocities, acceleration, dt, params):
             return positions + velocities * dt, velocities + acceleration * dt
 
     class Spread(Metric):

@@ -110,14 +110,14 @@ def test_one_agent_driven_at_an_obstacle_never_enters_the_margin():
     v = np.array([[[9.0, 0.0]]])
     lowest = np.inf
     for step in range(400):
-        distance, direction = obstacle.measure(r)
+        distance, direction = obstacle.measure(r, 0.0, {})
         ctx = StepContext(step, step * dt, r, v, r[:, 0], v[:, 0], distance[:, None],
                           direction[:, None], np.array([obstacle.radius]), distance[:, 0],
                           np.zeros(1, dtype=bool))
         u, _, _ = cbf.filter(ctx, np.array([[[2.0, 0.0]]]), {}, {}, dt)
         u, _ = scenario.model.limits.limit(u, v)
         r, v = r + v * dt + u * dt * dt / 2.0, v + u * dt
-        lowest = min(lowest, float(obstacle.measure(r)[0][0, 0]) - obstacle.radius)
+        lowest = min(lowest, float(obstacle.measure(r, 0.0, {})[0][0, 0]) - obstacle.radius)
     assert lowest >= cbf.obstacle_margin - 1e-9
     assert lowest < cbf.obstacle_margin + 0.5    # it did get close: the filter was needed
 
@@ -258,7 +258,7 @@ def far_context(batch=5, seed=0):
     r = leader + ring + rng.normal(0.0, 0.01, (batch, 4, 2))
     v = np.array([5.0, 5.0]) + rng.normal(0.0, 0.01, (batch, 4, 2))
     obstacle = scenario.model.obstacles[0]
-    distance, direction = obstacle.measure(r)
+    distance, direction = obstacle.measure(r, 0.0, {})
     ctx = StepContext(100, 10.0, r, v, np.tile(leader, (batch, 1)), np.tile([5.0, 5.0], (batch, 1)),
                       distance[:, None], direction[:, None], np.array([obstacle.radius]),
                       np.full(batch, 200.0), np.ones(batch, dtype=bool))
@@ -321,7 +321,7 @@ def test_the_analysis_of_a_settled_formation_is_unchanged():
     r = leader + offsets + rng.normal(0.0, 0.01, (20, 4, 2))
     v = np.array([5.0, 5.0]) + rng.normal(0.0, 0.01, (20, 4, 2))
     obstacle = safe.model.obstacles[0]
-    distance, direction = obstacle.measure(r)
+    distance, direction = obstacle.measure(r, 0.0, {})
     ctx = StepContext(300, 30.0, r, v, np.tile(leader, (20, 1)), np.tile([5.0, 5.0], (20, 1)),
                       distance[:, None], direction[:, None], np.array([obstacle.radius]),
                       np.full(20, 200.0), np.ones(20, dtype=bool))

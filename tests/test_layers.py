@@ -40,7 +40,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
                   "objective", "robust", "uncertainty", "scenario")),
     ("execution", ("backends", "executors")),
     ("api", ("api", "draws", "robust_problem", "problem", "records", "rundir", "study", "front",
-             "pareto_extremes", "pareto_seeds", "pareto_study", "analysis", "figures", "plotting",
+             "pareto_extremes", "pareto_refine", "pareto_seeds", "pareto_study", "analysis", "figures", "plotting",
              "plot_robust", "run_report", "studies", "testing", "__init__")),
     ("plugins", ("plugins",)),
     ("cli", ("cli",)),

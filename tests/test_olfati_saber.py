@@ -20,7 +20,7 @@ def context(positions, velocities, leader=(0.0, 0.0), leader_velocity=(0.0, 0.0)
     v = np.array([velocities], dtype=float)
     lr, lv = np.array([leader], dtype=float), np.array([leader_velocity], dtype=float)
     if circles:
-        measured = [c.measure(r) for c in circles]
+        measured = [c.measure(r, 0.0, {}) for c in circles]
         distance = np.stack([m[0] for m in measured], axis=1)
         direction = np.stack([m[1] for m in measured], axis=1)
         radii = np.array([c.radius for c in circles])

@@ -179,6 +179,8 @@ def test_cli_init_from_starts_from_an_earlier_front(tmp_path):
     (["--extremes", "cmaez"], "cmaez"),
     (["--extreme-share", "0.6,0.5"], "--extreme-share: expected one number or 2"),
     (["--seed", str(2**32 - 1), "--seeds", "2"], "--seeds: expected SEED + K - 1"),
+    (["--refine-share", "1"], "--refine-share: expected a number >= 0 and < 1"),
+    (["--refine-share", "0.8"], "--refine-share: expected the refinement and the extreme searches"),
 ])
 def test_cli_refuses_bad_study_options(arguments, message, capsys):
     code = main(["pareto", "paper", "--budget", "20", *arguments])
@@ -220,3 +222,68 @@ def test_cli_robust_pareto(tmp_path):
     assert result.exit_code == 0, result.output
     report = json.loads(result.output)
     assert report["evaluations"] == 40 and len(report["front"]) >= 1
+
+
+# -- the refinement: the last share of the budget, local steps from the front ------------------
+
+class _Record:
+    """A stand-in for StudyRecord: designs, minimised objectives, feasibility."""
+
+    def __init__(self, design, minimised, feasible):
+        self.arrays = (np.asarray(design, float), np.asarray(minimised, float), np.asarray(feasible, bool),
+                       np.zeros((len(design), 0)))
+
+    def stacked(self):
+        return self.arrays
+
+
+def test_front_designs_spread_along_the_front_and_keep_its_ends():
+    from formation.pareto_refine import front_designs
+
+    design = np.arange(7, dtype=float)[:, None]
+    minimised = np.array([[6, 0], [5, 1], [4, 2], [3, 3], [2, 4], [1, 5], [9, 9]], dtype=float)
+    feasible = [True] * 6 + [False]
+    picked = front_designs(_Record(design, minimised, feasible), 3)[:, 0]
+    assert list(picked) == [5.0, 3.0, 0.0], "evenly along the first objective, both ends kept"
+    again = front_designs(_Record(design[:2], minimised[:2], [True, True]), 5)[:, 0]
+    assert sorted(set(again)) == [0.0, 1.0] and len(again) == 5, "a short front repeats its designs"
+    assert len(front_designs(_Record(design[:1], minimised[:1], [False]), 4)) == 0
+
+
+def test_the_refinement_spends_the_last_share_of_the_budget_near_the_front(capped):
+    from formation.pareto_extremes import ExtremeSearch
+    from formation.pareto_refine import Refinement
+
+    largest = 0.01
+    _, problem, record = run_pareto(capped, OBJECTIVES, budget=200, seed=3, pop_size=12,
+                                    extremes=ExtremeSearch("random-search", (0.1, 0.05)),
+                                    refinement=Refinement(0.3, steps=(1e-3, largest)))
+    assert problem.evaluations == 200 and 140 in record.counts, "NSGA stops where the refinement starts"
+    assert record.counts[-6:] == [140, 152, 164, 176, 188, 200], "one batch of pop_size per round"
+    design, _, feasible, _ = record.stacked()
+    span = problem.upper - problem.lower
+    for i in range(140, 200):
+        earlier = design[:i][feasible[:i]]
+        nearest = np.min(np.max(np.abs(earlier - design[i]) / span, axis=1))
+        assert nearest <= 6 * largest, f"evaluation {i} is {nearest:.3f} of the range from every earlier design"
+
+
+def test_the_refinement_is_part_of_the_study_identity():
+    from formation.pareto_refine import Refinement
+    from formation.pareto_seeds import plain_options
+
+    assert plain_options({"refinement": Refinement(0.15)})["refinement"] == {"share": 0.15,
+                                                                            "steps": [1e-3, 5e-2]}
+    assert "refinement" not in plain_options({"refinement": Refinement(0.0)}), "no refinement: as before"
+
+
+def test_refinement_shares_are_checked():
+    from formation.pareto_refine import Refinement, RefinementError, check_shares
+
+    with pytest.raises(RefinementError, match="--refine-share: expected a number >= 0 and < 1"):
+        Refinement(1.0)
+    with pytest.raises(RefinementError, match="less than the whole budget"):
+        check_shares(Refinement(0.7), [0.25, 0.05])
+    check_shares(Refinement(0.6), [0.25, 0.05])
+    assert Refinement().evaluations(10_000) == 1500
+

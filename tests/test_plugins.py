@@ -40,10 +40,11 @@ def context(positions=R, velocities=V, leader_r=LEADER_R, leader_v=LEADER_V, obs
     leader_r = np.broadcast_to(np.asarray(leader_r, dtype=float), (batch, dim))
     leader_v = np.broadcast_to(np.asarray(leader_v, dtype=float), (batch, dim))
     if obstacles:
-        measured = [o.measure(positions) for o in obstacles]
+        measured = [o.measure(positions, step * dt, {}) for o in obstacles]
         distance = np.stack([m[0] for m in measured], axis=1)
         direction = np.stack([m[1] for m in measured], axis=1)
-        leader_distance = np.min([o.measure(leader_r[:, None, :])[0][:, 0] for o in obstacles], axis=0)
+        leader_distance = np.min([o.measure(leader_r[:, None, :], step * dt, {})[0][:, 0]
+                                  for o in obstacles], axis=0)
     else:
         distance, direction = np.zeros((batch, 0, agents)), np.zeros((batch, 0, agents, dim))
         leader_distance = np.full(batch, np.inf)
@@ -168,10 +169,10 @@ def test_speed_clip():
 
 def test_double_integrator_zoh_is_exact():
     r, v, u = np.array([[[1.0, 2.0]]]), np.array([[[3.0, -1.0]]]), np.array([[[0.5, 2.0]]])
-    r1, v1 = DoubleIntegrator().step(r, v, u, 0.1)
+    r1, v1 = DoubleIntegrator().step(r, v, u, 0.1, {"drag": np.zeros(1)})
     assert np.allclose(r1, r + v * 0.1 + u * 0.005)
     assert np.allclose(v1, v + u * 0.1)
-    r2, v2 = DoubleIntegrator(integrator="rk4").step(r, v, u, 0.1)
+    r2, v2 = DoubleIntegrator(integrator="rk4").step(r, v, u, 0.1, {"drag": np.zeros(1)})
     assert np.allclose(r2, r1, rtol=0, atol=1e-15) and np.allclose(v2, v1, rtol=0, atol=1e-15)
 
 
@@ -181,31 +182,31 @@ def test_double_integrator_with_drag_matches_the_closed_form():
     decay = math.exp(-c * dt)
     v_exact = v * decay + u * (1 - decay) / c
     r_exact = r + v * (1 - decay) / c + u * (dt / c - (1 - decay) / c**2)
-    r1, v1 = DoubleIntegrator(drag=c).step(r, v, u, dt)
+    r1, v1 = DoubleIntegrator(drag=c).step(r, v, u, dt, {"drag": np.full(1, c)})
     assert np.allclose(r1, r_exact, rtol=0, atol=1e-13) and np.allclose(v1, v_exact, rtol=0, atol=1e-13)
-    r2, v2 = DoubleIntegrator(drag=c, integrator="rk4").step(r, v, u, dt)
+    r2, v2 = DoubleIntegrator(drag=c, integrator="rk4").step(r, v, u, dt, {"drag": np.full(1, c)})
     assert np.allclose(r2, r_exact, rtol=0, atol=1e-7) and np.allclose(v2, v_exact, rtol=0, atol=1e-7)
 
 
 # -- obstacles and leaders ----------------------------------------------------------
 
 def test_circle_measure():
-    distance, direction = CIRCLE.measure(np.array([[[13.0, 4.0], [10.0, 0.0], [10.0, -1.0]]]))
+    distance, direction = CIRCLE.measure(np.array([[[13.0, 4.0], [10.0, 0.0], [10.0, -1.0]]]), 0.0, {})
     assert np.allclose(distance, [[5.0, 0.0, 1.0]])
     assert np.allclose(direction[0], [[0.6, 0.8], [0.0, 0.0], [0.0, -1.0]])   # no direction at the core
 
 
 def test_circle_in_3d_is_a_vertical_cylinder():
     cylinder = Circle(center=[10.0, 0.0, 5.0], radius=2.0)
-    distance, direction = cylinder.measure(np.array([[[13.0, 4.0, 100.0]]]))
+    distance, direction = cylinder.measure(np.array([[[13.0, 4.0, 100.0]]]), 0.0, {})
     assert np.allclose(distance, [[5.0]])
     assert np.allclose(direction, [[[0.6, 0.8, 0.0]]])
 
 
 def test_circle_passed():
     # moving (1, 1): not passed before the centre's perpendicular, passed after
-    before = CIRCLE.passed(np.array([[5.0, -5.0]]), np.array([[1.0, 1.0]]))
-    after = CIRCLE.passed(np.array([[15.0, 5.0]]), np.array([[1.0, 1.0]]))
+    before = CIRCLE.passed(np.array([[5.0, -5.0]]), np.array([[1.0, 1.0]]), 0.0, {})
+    after = CIRCLE.passed(np.array([[15.0, 5.0]]), np.array([[1.0, 1.0]]), 0.0, {})
     assert before.tolist() == [False] and after.tolist() == [True]
 
 

@@ -144,10 +144,11 @@ def test_real_registry_holds_every_builtin():
     expected = {
         "dynamics": ["double-integrator"],
         "terms": ["inverse-distance-repulsion", "velocity-consensus", "leader-ring-spring",
-                  "leader-velocity-match", "obstacle-power-repulsion", "unit-vector-repulsion"],
+                  "leader-velocity-match", "obstacle-power-repulsion", "unit-vector-repulsion",
+                  "leader-ring-integral"],
         "schedules": ["constant", "latched-distance-switch", "hysteresis-distance-switch"],
         "leaders": ["constant-velocity", "waypoints"],
-        "obstacles": ["circle"],
+        "obstacles": ["circle", "moving-circle"],
         "limits": ["norm-clip"],
         "checks": ["agent-separation", "obstacle-clearance", "finite-state"],
         "metrics": ["paper-settling", "hold-band-settling", "min-agent-distance",

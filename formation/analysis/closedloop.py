@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import FormationError
-from ..interfaces import Dynamics, StepContext
+from ..interfaces import Dynamics, StatefulTerm, StepContext
 from .plant import CBRT_EPS, AnalysisPlant
 
 
@@ -59,7 +59,9 @@ def leader_time_at_distance(model, distance: float) -> float:
 
     def gap(t: float) -> float:
         r, _ = model.leader.state(float(t), 1)
-        return min(float(o.measure(np.asarray(r)[:, None, :])[0][0, 0]) for o in model.obstacles)
+        return min(float(o.measure(np.asarray(r)[:, None, :], float(t),
+                                   o.tunable_values({}, 1))[0][0, 0])
+                   for o in model.obstacles)
 
     times = np.arange(model.steps + 1) * model.dt
     values = []
@@ -163,7 +165,8 @@ class ClosedLoop:
     Raises
     ------
     AnalysisError
-        The scenario's dynamics has no continuous-time ``derivative``.
+        The scenario's dynamics has no continuous-time ``derivative``, or a
+        term keeps state (a :class:`~formation.interfaces.StatefulTerm`).
     """
 
     def __init__(self, scenario, design, point: OperatingPoint):
@@ -174,6 +177,11 @@ class ClosedLoop:
             raise AnalysisError(f"dynamics {dynamics.display_name()} defines no derivative(): the "
                                 f"analysis linearises the continuous-time model its step "
                                 f"integrates (see docs/plugins.md)")
+        for term_id, term in self.model.terms.items():
+            if isinstance(term, StatefulTerm):
+                raise AnalysisError(f"controller.terms.{term_id}: {term.display_name()} keeps "
+                                    f"per-candidate state (integral action); the analysis "
+                                    f"linearises memoryless terms only")
         self.design = scenario.design.as_batch(design)
         self.params = scenario.candidate_params(self.design)
         self.point = point
@@ -183,7 +191,9 @@ class ClosedLoop:
         self.sources: dict[str, str] = {}
         """How each term was differentiated last: ``analytic`` or ``numeric``."""
         self.plant = AnalysisPlant(self.model.dynamics, point.leader_position,
-                                   point.leader_velocity, self.model.dt)
+                                   point.leader_velocity, self.model.dt,
+                                   self.model.dynamics.tunable_values(
+                                       self.params.for_component("dynamics"), self.batch))
         """The scenario's own dynamics in the leader's frame."""
         self._repeat: dict[int, object] = {}
 
@@ -200,12 +210,15 @@ class ClosedLoop:
         return self._repeat[copies]
 
     def context(self, rho: np.ndarray, w: np.ndarray, obstacles: list | None = None,
-                leader_position=None, leader_velocity=None, mode=None, t=None) -> StepContext:
+                leader_position=None, leader_velocity=None, mode=None, t=None,
+                times=None) -> StepContext:
         """A StepContext for relative states ``rho``, ``w`` of shape (N, A, D).
 
         The leader is the operating point's unless ``leader_position`` /
         ``leader_velocity`` (N, D) are given; obstacles are the operating
-        point's unless given.
+        point's unless given, at the operating point's time unless ``t`` is
+        given, or ``times`` (N,): row ``k`` at ``times[k]`` (a recorded run;
+        moving obstacles are then measured row by row).
         """
         point = self.point
         n = rho.shape[0]
@@ -216,26 +229,46 @@ class ClosedLoop:
         positions = lr[:, None, :] + rho
         velocities = lv[:, None, :] + w
         obstacles = point.obstacles if obstacles is None else obstacles
-        if obstacles:
-            measured = [o.measure(positions) for o in obstacles]
-            distance = np.stack([m[0] for m in measured], axis=1)
-            direction = np.stack([m[1] for m in measured], axis=1)
-            lead = np.min(np.stack([o.measure(np.ascontiguousarray(lr)[:, None, :])[0][:, 0]
-                                    for o in obstacles]), axis=0)
-            passed = np.all(np.stack([o.passed(np.ascontiguousarray(lr), np.ascontiguousarray(lv))
-                                      for o in obstacles]), axis=0)
-        else:
-            distance = np.zeros((n, 0, self.agents))
-            direction = np.zeros((n, 0, self.agents, self.dim))
-            lead = np.full(n, np.inf)
-            passed = np.ones(n, dtype=bool)
-        radii = np.array([o.radius for o in obstacles], dtype=np.float64)
-        t = point.t if t is None else t
+        t = (point.t if times is None else float(times[0])) if t is None else t
+        distance, direction, lead, passed, radii = self.measure_obstacles(
+            obstacles, positions, np.ascontiguousarray(lr), np.ascontiguousarray(lv), t, times)
         step = int(round(t / self.model.dt))
         ctx = StepContext(step, t, positions, velocities, np.ascontiguousarray(lr),
                           np.ascontiguousarray(lv), distance, direction, radii, lead, passed)
         ctx.mode = np.full(n, point.mode, dtype=np.int64) if mode is None else np.asarray(mode)
         return ctx
+
+    def measure_obstacles(self, obstacles, positions, lr, lv, t, times):
+        """The context's obstacle fields for (N, A, D) positions and the leader's (N, D) state:
+        distances (N, O, A), directions (N, O, A, D), the leader's nearest core (N,), passage
+        (N,), radii (N, O); at ``t``, or row by row at ``times`` (N,)."""
+        n, agents, dim = positions.shape
+        if not obstacles:
+            return (np.zeros((n, 0, agents)), np.zeros((n, 0, agents, dim)), np.full(n, np.inf),
+                    np.ones(n, dtype=bool), np.zeros((n, 0)))
+        own = [self.obstacle_params(o, n) for o in obstacles]
+
+        def measure(o, points, p):
+            return o.measure(points, t, p) if times is None else o.measure_trace(points, times, p)
+
+        def passage(o, p):
+            return o.passed(lr, lv, t, p) if times is None else o.passed_trace(lr, lv, times, p)
+
+        measured = [measure(o, positions, p) for o, p in zip(obstacles, own)]
+        lead = np.min(np.stack([measure(o, lr[:, None, :], p)[0][:, 0]
+                                for o, p in zip(obstacles, own)]), axis=0)
+        return (np.stack([m[0] for m in measured], axis=1), np.stack([m[1] for m in measured], axis=1),
+                lead, np.all(np.stack([passage(o, p) for o, p in zip(obstacles, own)]), axis=0),
+                np.stack([o.radius_of(p, n) for o, p in zip(obstacles, own)], axis=1))
+
+    def obstacle_params(self, obstacle, rows: int) -> dict[str, np.ndarray]:
+        """An obstacle's tunables for ``rows`` states (design-major, as :meth:`params_for`);
+        the scenario's values for an obstacle that is not the model's."""
+        index = next((i for i, o in enumerate(self.model.obstacles) if o is obstacle), None)
+        if index is None:
+            return obstacle.tunable_values({}, rows)
+        table = self.params_for(rows // self.batch).for_component(f"obstacles[{index}]")
+        return obstacle.tunable_values(table, rows)
 
     def term_params(self, params, term_id: str, mode: np.ndarray) -> dict:
         """A term's tunables and its gains of ``mode`` (N,), as the engine passes them."""

@@ -108,8 +108,9 @@ def ring_balance_radius(loop: ClosedLoop, near: float | None = None) -> float | 
 
 
 def _rests_without_command(loop: ClosedLoop) -> bool:
-    """Zero command keeps an agent moving with the leader (``d rho/dt = d w/dt = 0`` at rest)."""
-    rho = np.ones((1, loop.agents, loop.dim))
+    """Zero command keeps an agent moving with the leader (``d rho/dt = d w/dt = 0`` at rest),
+    for every design (a design may set the dynamics' drag)."""
+    rho = np.ones((loop.batch, loop.agents, loop.dim))
     zero = np.zeros_like(rho)
     drift, rate = loop.plant.derivative(rho, zero, zero)
     scale = max(1.0, float(np.max(np.abs(loop.point.leader_velocity))))

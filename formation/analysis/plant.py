@@ -31,6 +31,10 @@ class AnalysisPlant:
     leader_position, leader_velocity : ndarray, shape (D,)
     dt : float
         The engine's step, s.
+    params : mapping of str to ndarray (B,), optional
+        The dynamics' tunables, one row per design (a design may set the
+        drag); states come design-major, ``N = B * K`` (the scenario's values
+        when omitted).
 
     Attributes
     ----------
@@ -39,12 +43,24 @@ class AnalysisPlant:
     """
 
     def __init__(self, dynamics, leader_position: np.ndarray, leader_velocity: np.ndarray,
-                 dt: float):
+                 dt: float, params=None):
         self.dynamics = dynamics
         self.leader_position = np.asarray(leader_position, dtype=np.float64)
         self.leader_velocity = np.asarray(leader_velocity, dtype=np.float64)
         self.dt = dt
+        self.params = dynamics.tunable_values({}, 1) if params is None else dict(params)
         self.source = ""
+
+    def params_for(self, rows: int) -> dict[str, np.ndarray]:
+        """The dynamics' tunables for ``rows`` states, each design's repeated (design-major)."""
+        out = {}
+        for name, values in self.params.items():
+            values = np.asarray(values, dtype=np.float64).reshape(-1)
+            copies, extra = divmod(rows, len(values))
+            if extra:
+                raise ValueError(f"{rows} states for {len(values)} designs: expected a multiple")
+            out[name] = np.repeat(values, copies)
+        return out
 
     def absolute(self, rho: np.ndarray, w: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Positions and velocities (N, A, D) of relative states (N, A, D)."""
@@ -54,7 +70,7 @@ class AnalysisPlant:
                    command: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``(d rho / dt, d w / dt)``, each (N, A, D), under the agents' ``command`` (N, A, D)."""
         r, v = self.absolute(rho, w)
-        dr_dt, dv_dt = self.dynamics.derivative(r, v, command)
+        dr_dt, dv_dt = self.dynamics.derivative(r, v, command, self.params_for(len(r)))
         # w + (dr/dt - v) rather than dr/dt - v_vl: exact when positions follow the velocities
         # (no rounding of v_vl + w - v_vl in control.linearize's small steps)
         return w + (dr_dt - v), dv_dt
@@ -69,7 +85,7 @@ class AnalysisPlant:
         play, at least 1).
         """
         r, v = self.absolute(rho, w)
-        result = self.dynamics.derivative_jacobian(r, v, command)
+        result = self.dynamics.derivative_jacobian(r, v, command, self.params_for(len(r)))
         self.source = "numeric" if result is None else "analytic"
         if result is None:
             result = self._numeric_jacobian(r, v, command)
@@ -78,7 +94,8 @@ class AnalysisPlant:
         return d_state.reshape(batch, 2 * n, 2 * n), d_input.reshape(batch, 2 * n, n)
 
     def _numeric_jacobian(self, r, v, u):
-        columns = self._central_columns(lambda *x: self.dynamics.derivative(*x), (r, v, u))
+        columns = self._central_columns(
+            lambda *x: self.dynamics.derivative(*x, self.params_for(len(x[0]))), (r, v, u))
         return np.concatenate(columns[:2], axis=2), columns[2]
 
     def step_jacobian(self, rho: np.ndarray, w: np.ndarray,
@@ -90,7 +107,8 @@ class AnalysisPlant:
         own motion over the step cancels in the relative state).
         """
         r, v = self.absolute(rho, w)
-        columns = self._central_columns(lambda *x: self.dynamics.step(*x, self.dt), (r, v, command))
+        columns = self._central_columns(
+            lambda *x: self.dynamics.step(*x, self.dt, self.params_for(len(x[0]))), (r, v, command))
         return np.concatenate(columns[:2], axis=2), columns[2]
 
     @staticmethod

@@ -127,17 +127,27 @@ def obstacle_influence(loop: ClosedLoop, trace) -> np.ndarray:
     for obstacles in (model.obstacles, []):
         ctx = per_step.context(rho, w, obstacles=obstacles, leader_position=trace.leader_position,
                                leader_velocity=trace.leader_velocity, mode=trace.mode,
-                               t=float(trace.time[0]))
+                               times=trace.time)
         out.append(sum(per_step.term_accelerations(ctx, per_step.params).values()))
     return np.linalg.norm(out[0] - out[1], axis=-1)
 
 
-def passed_mask(model, trace) -> np.ndarray:
-    """The leader has passed every obstacle, latched per obstacle, (T,)."""
+def passed_mask(model, trace, params=None) -> np.ndarray:
+    """The leader has passed every obstacle, latched per obstacle, (T,).
+
+    ``params``: the traced design's :class:`~formation.engine.CandidateParams`
+    (one row), for obstacles with tunables; the scenario's values without it.
+    """
+    steps = len(trace.time)
     if not model.obstacles:
-        return np.ones(len(trace.time), dtype=bool)
-    marks = [np.logical_or.accumulate(o.passed(trace.leader_position, trace.leader_velocity))
-             for o in model.obstacles]
+        return np.ones(steps, dtype=bool)
+    marks = []
+    for i, o in enumerate(model.obstacles):
+        table = {} if params is None else params.for_component(f"obstacles[{i}]")
+        own = o.tunable_values({k: np.repeat(np.asarray(v)[:1], steps) for k, v in table.items()},
+                               steps)
+        now = o.passed_trace(trace.leader_position, trace.leader_velocity, trace.time, own)
+        marks.append(np.logical_or.accumulate(now))
     return np.all(marks, axis=0)
 
 
@@ -190,7 +200,7 @@ def predict_settling(scenario, design, equilibrium_of, linearise_fn,
     limit = out.acceleration_limit
     threshold = FADE_FRACTION * (limit if limit is not None else max(float(influence.max()), 1e-12))
     out.fade_threshold = threshold
-    passed = passed_mask(model, trace)
+    passed = passed_mask(model, trace, scenario.candidate_params(x))
     strong = np.flatnonzero(np.any(influence >= threshold, axis=1) | ~passed)
     fade = 0 if len(strong) == 0 else int(strong[-1]) + 1
     if fade >= len(trace.time):

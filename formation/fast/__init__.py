@@ -54,7 +54,7 @@ from ..engine import Model
 from ..kernels.jit import numba
 from ..kernels.npmath import power_loop
 from . import drivers as _drivers
-from .compile_note import noting_compile, run_drivers, warm_drivers
+from .compile_note import noting_compile, run_drivers, warm_drivers, will_compile
 from .compose import compose
 from .drivers import max_threads
 
@@ -62,7 +62,7 @@ run = noting_compile(_drivers.run, run_drivers)
 warmup = noting_compile(_drivers.warmup, warm_drivers)
 
 __all__ = ["supports", "unsupported", "run", "warmup", "available", "max_threads", "power_loop",
-           "numba"]
+           "numba", "ready"]
 
 
 def available() -> bool:
@@ -83,3 +83,14 @@ def unsupported(model: Model) -> list[str]:
 def supports(model: Model) -> bool:
     """True when every component of ``model`` has kernels."""
     return not unsupported(model)
+
+
+def ready(model: Model) -> bool:
+    """Whether ``model``'s driver is compiled: in this process, or in numba's disk cache.
+
+    False when a first run would compile it (tens of seconds), or when the
+    model cannot run compiled.
+    """
+    if not supports(model):
+        return False
+    return not will_compile(warm_drivers(model))

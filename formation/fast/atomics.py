@@ -8,11 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels.jit import DRIVER, INLINE, ONE_RUN, PARALLEL, STEP, cgutils, compiled, intrinsic
-from ..kernels.jit import njit, prange, types
+from ..kernels.jit import DRIVER, INLINE, ONE_RUN, STEP, cgutils, compiled, intrinsic
+from ..kernels.jit import njit, types
 
-__all__ = ["DRIVER_CACHED", "PARALLEL_CACHED", "INLINE", "ONE_RUN", "STEP", "compiled",
-           "PHASE", "SMALL_PHASE", "ONE_RUN_INLINE", "fetch_add", "advance", "advance_rows", "power_workspace", "prange", "njit"]
+__all__ = ["DRIVER_CACHED", "INLINE", "ONE_RUN", "STEP", "compiled", "PHASE", "SMALL_PHASE",
+           "ONE_RUN_INLINE", "fetch_add", "advance", "advance_rows", "power_workspace", "njit"]
 
 #: a phase of a step (context, control, propagation, observation): compiled on its own,
 #: with every kernel it calls inlined (numba's inlining pass grows faster than linearly
@@ -23,9 +23,9 @@ PHASE = {**STEP, "inline": "never"}
 ONE_RUN_INLINE = {**ONE_RUN, "inline": "always"}
 #: a phase of a few kernel calls: inlined into the step loop
 SMALL_PHASE = {**STEP, "inline": "always"}
-#: the drivers (and everything they call) go to numba's disk cache
+#: the driver (and everything it calls) goes to numba's disk cache; it releases the GIL, so
+#: that threads run it at once (one compiled driver serves one thread or many)
 DRIVER_CACHED = {**DRIVER, "cache": True}
-PARALLEL_CACHED = {**PARALLEL, "cache": True}
 
 
 @intrinsic

@@ -2,9 +2,8 @@
 
 :func:`noting_compile` wraps the drivers' Python entry points (:func:`run`,
 :func:`warmup`). Before a call it looks at the generated drivers that call
-will use (the serial one for one worker, the parallel one otherwise): one
-neither compiled in this process nor in numba's disk cache will compile, so
-it tells :func:`formation.notices.compile_notice` before the call and again
+will use (``run_batch``, for any number of threads): one neither compiled
+in this process nor in numba's disk cache will compile, so it tells :func:`formation.notices.compile_notice` before the call and again
 with the time taken. Once a driver is in memory the check is one attribute
 test.
 
@@ -26,21 +25,18 @@ def run_drivers(model, params, threads=None, *args, **kwargs) -> list:
     """The generated driver :func:`formation.fast.run` will call for these arguments."""
     from . import drivers
 
-    limit = drivers.max_threads()
-    workers = min(limit if threads is None else int(threads), params.batch)
     module, _ = drivers.loop_for(model)
-    return [module.run_serial if workers <= 1 else module.run_parallel]
+    return [module.run_batch]
 
 
-def warm_drivers(model=None, threads=None, *args, **kwargs) -> list:
+def warm_drivers(model=None, *args, **kwargs) -> list:
     """The drivers :func:`formation.fast.warmup` compiles for ``model`` (none without one)."""
     from . import drivers
 
     if model is None:
         return []
     module, _ = drivers.loop_for(drivers._one_start(model))
-    workers = min(drivers.max_threads() if threads is None else int(threads), 2)
-    return [module.run_serial] + ([module.run_parallel] if workers > 1 else [])
+    return [module.run_batch]
 
 
 def will_compile(dispatchers) -> bool:

@@ -1,10 +1,13 @@
 """Drivers: a model's batch through its generated loop, serially or on threads.
 
 Candidates are simulated independently, each from its first step to its
-own stop (no compaction needed). The parallel driver hands candidates to
-``threads`` workers through an atomic counter (load balancing for runs of
-very different lengths); which thread runs a candidate never changes its
-numbers, so results are bit-identical for any thread count.
+own stop (no compaction needed). One compiled driver, ``run_batch``, takes
+candidates from an atomic counter; it releases the GIL, so ``threads``
+Python threads run it at once on the same batch (load balancing for runs of
+very different lengths), and one serves a serial run too: a composition
+compiles one driver, not a serial and a parallel one. Which thread runs a
+candidate never changes its numbers, so results are bit-identical for any
+thread count.
 """
 
 from __future__ import annotations
@@ -19,7 +22,6 @@ from ..kernels.npmath import power_loop
 from . import generate
 from .compose import compose, gains_table, initial_states, layout_of, tune_table
 
-_PARALLEL_LOCK = threading.Lock()  # numba's workqueue layer must not be entered twice at once
 
 
 def max_threads() -> int:
@@ -98,10 +100,9 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
     out_values = np.empty((batch, 2 + len(model.metrics)))
     out_ints = np.zeros((batch, 3), dtype=np.int64)
     workers = min(threads, batch)
-    driver = module.run_serial if workers <= 1 else module.run_parallel
-    if not driver.signatures:   # a first call compiles or loads: one process at a time
+    if not module.run_batch.signatures:   # a first call compiles or loads: one process at a time
         with generate.locked(module.LOCK):
-            _drive(module, _no_steps(args), workers, out_values, out_ints)
+            _drive(module, _no_steps(args), 1, out_values, out_ints)
     _drive(module, args, workers, out_values, out_ints)
     return _outcome(model, out_values, out_ints)
 
@@ -114,17 +115,20 @@ def _no_steps(args: tuple) -> tuple:
 
 
 def _drive(module, args: tuple, workers: int, out_values, out_ints) -> None:
-    """The serial driver for one worker, else the parallel one on ``workers`` threads."""
+    """``module.run_batch`` on ``workers`` threads (this one alone for one worker)."""
+    counter = np.zeros(1, dtype=np.int64)
     if workers <= 1:
-        module.run_serial(*args, out_values, out_ints)
+        module.run_batch(counter, *args, out_values, out_ints)
         return
-    with _PARALLEL_LOCK:
-        previous = numba.get_num_threads()
-        numba.set_num_threads(workers)
-        try:
-            module.run_parallel(workers, np.zeros(1, dtype=np.int64), *args, out_values, out_ints)
-        finally:
-            numba.set_num_threads(previous)
+    threads = [threading.Thread(target=module.run_batch, args=(counter, *args, out_values, out_ints))
+               for _ in range(workers - 1)]
+    for thread in threads:
+        thread.start()
+    try:
+        module.run_batch(counter, *args, out_values, out_ints)
+    finally:
+        for thread in threads:
+            thread.join()
 
 
 def _outcome(model: Model, out_values: np.ndarray, out_ints: np.ndarray) -> Outcome:
@@ -139,11 +143,12 @@ def _outcome(model: Model, out_values: np.ndarray, out_ints: np.ndarray) -> Outc
                    partial=out_values[:, 1 + n_metrics].copy(), traces=None)
 
 
-def warmup(model: Model | None = None, threads: int | None = None) -> float:
-    """Find numpy's power loop and compile (or load from the cache) ``model``'s drivers.
+def warmup(model: Model | None = None) -> float:
+    """Find numpy's power loop and compile (or load from the cache) ``model``'s driver.
 
     Without a model only the power loop is found (loops are per composition).
-    Returns the seconds taken. Optional: the first :func:`run` does the same.
+    The driver serves any number of threads. Returns the seconds taken.
+    Optional: the first :func:`run` does the same.
     """
     import time
 
@@ -158,12 +163,8 @@ def warmup(model: Model | None = None, threads: int | None = None) -> float:
         args = arguments(model, slots, params)
         out_values = np.empty((2, 2 + len(model.metrics)))
         out_ints = np.zeros((2, 3), dtype=np.int64)
-        args = _no_steps(args)
         with generate.locked(module.LOCK):
-            module.run_serial(*args, out_values, out_ints)
-            workers = min(max_threads() if threads is None else threads, 2)
-            if workers > 1:
-                _drive(module, args, workers, out_values, out_ints)
+            _drive(module, _no_steps(args), 1, out_values, out_ints)
     return time.perf_counter() - start
 
 

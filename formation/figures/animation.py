@@ -24,7 +24,8 @@ from pathlib import Path
 from typing import Sequence
 
 from ..errors import FormationError
-from .canvas import LEADER_COLOR, agent_style, design_color, new_figure, settling_parameter
+from .canvas import (LEADER_COLOR, agent_style, design_color, new_figure, obstacle_center,
+                     obstacle_radius, settling_parameter)
 
 FORMATS = (".gif", ".mp4")
 
@@ -153,18 +154,18 @@ class _Scene:
         self.world = world = fig.add_subplot(grid[0])
         self.errors = errors = fig.add_subplot(grid[1])
         separation, clearance = _floors(scenario)
-        self.obstacles = []                                   # (patch, centre (2,)) moved each frame
-        for obstacle in scenario.model.obstacles:
-            center = getattr(obstacle, "center", None)
-            if center is None:
+        self.obstacles = []                                   # (patch, obstacle) moved each frame
+        for index, obstacle in enumerate(scenario.model.obstacles):
+            c = obstacle_center(obstacle, 0.0)
+            if c is None:
                 continue
-            c = np.asarray(center[:2], dtype=float)
-            self.obstacles.append((world.add_patch(Circle(tuple(c), obstacle.radius, facecolor="0.6",
-                                                          edgecolor="0.3", alpha=0.6)), c))
+            radius = obstacle_radius(traces[0], index, obstacle)
+            self.obstacles.append((world.add_patch(Circle(tuple(c), radius, facecolor="0.6",
+                                                          edgecolor="0.3", alpha=0.6)), obstacle))
             if clearance:
-                self.obstacles.append((world.add_patch(Circle(tuple(c), obstacle.radius + clearance,
+                self.obstacles.append((world.add_patch(Circle(tuple(c), radius + clearance,
                                                               fill=False, edgecolor="0.2", linestyle=":",
-                                                              linewidth=1.0)), c))
+                                                              linewidth=1.0)), obstacle))
         half = _window(traces)
         world.plot([0.0], [0.0], "o", color=LEADER_COLOR, markersize=6, label="virtual leader")
         self.trails, self.bodies, self.discs, self.curves, self.now = [], [], [], [], []
@@ -259,8 +260,8 @@ class _Scene:
             mode = self.modes[code] if code < len(self.modes) else str(code)
             ended = ", ended" if t > trace.time[-1] + 1e-9 else ""
             states.append(f"{self.labels[k]}: {mode}, error {trace.error[i]:.3g}{ended}")
-        for patch, centre in self.obstacles:
-            patch.center = tuple(centre - leader)
+        for patch, obstacle in self.obstacles:
+            patch.center = tuple(obstacle_center(obstacle, t) - leader)
         self.status.set_text(self._status(t, states))
         canvas = self.figure.canvas
         canvas.restore_region(self.background)

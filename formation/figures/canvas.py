@@ -116,6 +116,44 @@ def timeline(trace, scenario, settling_time: float | None) -> Timeline:
     return Timeline(switch, passage, start, reason, settled, float(trace.time[-1]))
 
 
+def obstacle_params(trace, index: int, obstacle) -> dict:
+    """Obstacle ``index``'s tunables on every recorded step, (T,) each: the traced design's
+    (``trace.params``, when the trace has them), else the scenario's."""
+    import numpy as np
+
+    steps = len(trace.time)
+    params = getattr(trace, "params", None)
+    table = {} if params is None else params.for_component(f"obstacles[{index}]")
+    return obstacle.tunable_values({k: np.repeat(np.asarray(v)[:1], steps)
+                                    for k, v in table.items()}, steps)
+
+
+def obstacle_clearance(trace, index: int, obstacle):
+    """Every agent's distance to the obstacle's surface on every recorded step, (T, A), m."""
+    params = obstacle_params(trace, index, obstacle)
+    distance, _ = obstacle.measure_trace(trace.positions, trace.time, params)
+    return distance - obstacle.radius_of(params, len(trace.time))[:, None]
+
+
+def obstacle_radius(trace, index: int, obstacle) -> float:
+    """The obstacle's radius in the traced run (the design's, when it sets it), m."""
+    if not len(trace.time):
+        return float(obstacle.radius)
+    return float(obstacle.radius_of(obstacle_params(trace, index, obstacle), len(trace.time))[0])
+
+
+def obstacle_center(obstacle, t: float = 0.0):
+    """The x-y centre (2,) of a round obstacle at ``t``: its ``center``, a moving one's
+    ``center_at(t)``; ``None`` for a geometry without a centre."""
+    import numpy as np
+
+    moving = getattr(obstacle, "center_at", None)
+    if callable(moving):
+        return np.asarray(moving(t), dtype=float)[:2]
+    center = getattr(obstacle, "center", None)
+    return None if center is None else np.asarray(center[:2], dtype=float)
+
+
 def leader_passage(trace, obstacles) -> float | None:
     """First recorded time at which the leader has passed every obstacle (latched per obstacle)."""
     import numpy as np
@@ -123,8 +161,9 @@ def leader_passage(trace, obstacles) -> float | None:
     if not obstacles:
         return None
     passed = np.ones(len(trace.time), dtype=bool)
-    for obstacle in obstacles:
-        now = obstacle.passed(trace.leader_position, trace.leader_velocity)
+    for index, obstacle in enumerate(obstacles):
+        now = obstacle.passed_trace(trace.leader_position, trace.leader_velocity, trace.time,
+                                    obstacle_params(trace, index, obstacle))
         passed &= np.maximum.accumulate(now.astype(bool))
     index = np.flatnonzero(passed)
     return float(trace.time[index[0]]) if index.size else None
@@ -137,16 +176,24 @@ def index_at(trace, t: float) -> int:
     return int(np.clip(np.searchsorted(trace.time, t - 1e-9), 0, len(trace.time) - 1))
 
 
-def draw_obstacles_2d(ax, obstacles, label: str | None = "obstacle") -> None:
-    """Filled circles for every obstacle with a ``center`` and ``radius`` (x-y)."""
+def draw_obstacles_2d(ax, obstacles, label: str | None = "obstacle", t: float = 0.0,
+                      trace=None) -> None:
+    """Filled circles for every round obstacle (x-y), moving ones where they are at ``t``
+    (with their centre's path over ``trace``, dotted), of the radius of ``trace``'s design."""
     from matplotlib.patches import Circle
 
-    for obstacle in obstacles:
-        center = getattr(obstacle, "center", None)
+    for index, obstacle in enumerate(obstacles):
+        center = obstacle_center(obstacle, t)
         if center is None:
             continue  # a geometry without a centre and radius has no circle to draw
-        ax.add_patch(Circle(tuple(center[:2]), obstacle.radius, facecolor="0.6", edgecolor="0.3",
+        radius = obstacle.radius if trace is None else obstacle_radius(trace, index, obstacle)
+        ax.add_patch(Circle(tuple(center), radius, facecolor="0.6", edgecolor="0.3",
                             alpha=0.6, label=label, zorder=1))
+        if obstacle.moves and trace is not None and len(trace.time):
+            times = trace.time[::max(1, len(trace.time) // 50)].tolist() + [trace.time[-1]]
+            path = [obstacle_center(obstacle, float(at)) for at in times]
+            ax.plot([c[0] for c in path], [c[1] for c in path], ":", color="0.3", linewidth=1.0,
+                    zorder=1)
         label = None
 
 

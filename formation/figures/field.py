@@ -23,7 +23,8 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from .canvas import LEADER_COLOR, agent_style, index_at, new_figure
+from .canvas import (LEADER_COLOR, agent_style, index_at, new_figure, obstacle_center,
+                     obstacle_radius)
 
 POTENTIALS = ("obstacle-power-repulsion", "leader-ring-spring", "inverse-distance-repulsion",
               "unit-vector-repulsion")
@@ -68,6 +69,10 @@ def field_values(scenario, design, trace, time: float, agent: int, grid):
 
     params = scenario.candidate_params(np.asarray(design, dtype=float)[None, :])
     i = index_at(trace, time)
+    at = float(trace.time[i])
+    round_obstacles = [(obstacle_center(o, at), float(o.radius_of(
+        o.tunable_values(params.for_component(f"obstacles[{k}]"), 1), 1)[0]))
+        for k, o in enumerate(scenario.model.obstacles)]
     mode = int(trace.mode[i])
     x, y = grid
     points = np.stack([x, y], axis=-1)                                   # (M, N, 2)
@@ -85,11 +90,12 @@ def field_values(scenario, design, trace, time: float, agent: int, grid):
         gain = float(gains["gain"][0, mode])
         if kind == "obstacle-power-repulsion":
             reach = float(params.components[f"terms.{term_id}"].get("reach", [term.reach])[0])
-            for obstacle in scenario.model.obstacles:
-                center = np.asarray(obstacle.center[:2], dtype=float)
+            for center, radius in round_obstacles:
+                if center is None:
+                    continue     # a geometry without a centre: no closed-form potential here
                 d = np.linalg.norm(points - center, axis=-1)
                 if term.measure == "surface":
-                    d = d - obstacle.radius
+                    d = d - radius
                 with np.errstate(divide="ignore", invalid="ignore"):
                     total += obstacle_potential(np.maximum(d, 1e-9), gain, reach, float(term.power))
         elif kind == "leader-ring-spring":
@@ -102,10 +108,9 @@ def field_values(scenario, design, trace, time: float, agent: int, grid):
             for other in others:
                 total -= gain * np.linalg.norm(points - other, axis=-1)
         used.append(term_id)
-    for obstacle in scenario.model.obstacles:
-        center = getattr(obstacle, "center", None)
+    for center, radius in round_obstacles:
         if center is not None:
-            total[np.linalg.norm(points - np.asarray(center[:2]), axis=-1) < obstacle.radius] = np.nan
+            total[np.linalg.norm(points - center, axis=-1) < radius] = np.nan
     return total, used, skipped, scenario.modes[mode] if mode < len(scenario.modes) else str(mode)
 
 
@@ -140,12 +145,14 @@ def plot_field(scenario, design, trace, time: float, agent: int = 0,
     i = index_at(trace, time)
     leader = trace.leader_position[i, :2]
     swarm = trace.positions[i, :, :2]
-    obstacles = [o for o in scenario.model.obstacles if getattr(o, "center", None) is not None]
-    anchors = [leader, *swarm] + [np.asarray(o.center[:2], dtype=float) for o in obstacles]
+    rounds = [(obstacle_center(o, float(trace.time[i])), obstacle_radius(trace, k, o))
+              for k, o in enumerate(scenario.model.obstacles)]
+    rounds = [(c, r) for c, r in rounds if c is not None]        # (centre at this time, radius)
+    anchors = [leader, *swarm] + [c for c, _ in rounds]
     middle = np.mean(np.array(anchors), axis=0)
     if half_width is None:
         spread = max(float(np.max(np.abs(np.array(anchors) - middle))), 1.0)
-        radius = max((o.radius for o in obstacles), default=0.0)
+        radius = max((r for _, r in rounds), default=0.0)
         half_width = 1.25 * (spread + radius)
     axis = np.linspace(-half_width, half_width, 301)
     x, y = np.meshgrid(middle[0] + axis, middle[1] + axis)
@@ -161,9 +168,9 @@ def plot_field(scenario, design, trace, time: float, agent: int = 0,
     world.contour(x, y, np.clip(shift, 0.0, high - low), levels=12, colors="white", linewidths=0.5,
                   alpha=0.6, norm=norm)
     fig.colorbar(image, ax=world, label=f"U - {low:.3g} [m^2/s^2] (symmetric log scale)")
-    for obstacle in obstacles:
-        world.add_patch(Circle(tuple(obstacle.center[:2]), obstacle.radius, facecolor="0.6",
-                               edgecolor="0.2", label="obstacle"))
+    for center, radius in rounds:
+        world.add_patch(Circle(tuple(center), radius, facecolor="0.6", edgecolor="0.2",
+                               label="obstacle"))
     world.plot(*leader, "o", color=LEADER_COLOR, markersize=8, markeredgecolor="white", label="virtual leader")
     for j in range(swarm.shape[0]):
         style = agent_style(j)

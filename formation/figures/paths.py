@@ -13,7 +13,8 @@ from __future__ import annotations
 from typing import Sequence
 
 from .canvas import (LEADER_COLOR, Timeline, agent_style, draw_obstacles_2d, format_seconds,
-                     index_at, new_figure, timeline)
+                     index_at, new_figure, obstacle_center, obstacle_clearance, obstacle_radius,
+                     timeline)
 
 MARKS_EVERY = 40
 """Draw an agent's marker on its path every this many recorded steps."""
@@ -94,20 +95,22 @@ def avoidance_window(trace, obstacles, start: float | None = None,
         return None
     steps = len(trace.time)
     near = np.zeros(steps, dtype=bool)
-    for obstacle in obstacles:
-        distance, _ = obstacle.measure(trace.positions)          # (T, A)
-        near |= np.any(distance - obstacle.radius < margin * max(obstacle.radius, 1.0), axis=1)
+    for index, obstacle in enumerate(obstacles):
+        clearance = obstacle_clearance(trace, index, obstacle)          # (T, A)
+        radius = obstacle_radius(trace, index, obstacle)
+        near |= np.any(clearance < margin * max(radius, 1.0), axis=1)
     index = np.flatnonzero(near)
     if index.size == 0:
         index = np.arange(steps)
     first = index[0] if start is None else min(index[0], index_at(trace, start))
     span = slice(first, index[-1] + 1)
     points = [trace.positions[span, :, :2].reshape(-1, 2), trace.leader_position[span, :2]]
-    for obstacle in obstacles:
-        center = getattr(obstacle, "center", None)
-        if center is not None:
-            c, r = np.asarray(center[:2], dtype=float), obstacle.radius
-            points.append(np.array([c - r, c + r]))
+    for index, obstacle in enumerate(obstacles):
+        r = obstacle_radius(trace, index, obstacle)
+        for t in (trace.time[span.start], trace.time[span.stop - 1]):
+            c = obstacle_center(obstacle, float(t))
+            if c is not None:
+                points.append(np.array([c - r, c + r]))
     cloud = np.vstack(points)
     low, high = cloud.min(axis=0), cloud.max(axis=0)
     half = 0.55 * max(float(np.max(high - low)), 1.0)
@@ -121,9 +124,8 @@ def closest_obstacle_approach(trace, obstacles):
     import numpy as np
 
     best = None
-    for obstacle in obstacles:
-        distance, _ = obstacle.measure(trace.positions)
-        clearance = distance - obstacle.radius                  # (T, A)
+    for index, obstacle in enumerate(obstacles):
+        clearance = obstacle_clearance(trace, index, obstacle)   # (T, A)
         step, agent = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
         if best is None or clearance[step, agent] < best[2]:
             best = (float(trace.time[step]), int(agent), float(clearance[step, agent]))
@@ -141,7 +143,8 @@ def default_snapshots(line: Timeline, closest) -> list[float]:
 
 
 def _draw_2d(ax, trace, scenario, line: Timeline, snapshots, closest, markers: bool) -> None:
-    draw_obstacles_2d(ax, scenario.model.obstacles, None if markers else "obstacle")
+    draw_obstacles_2d(ax, scenario.model.obstacles, None if markers else "obstacle",
+                      t=closest[0] if closest else 0.0, trace=trace)
     leader = trace.leader_position
     ax.plot(leader[:, 0], leader[:, 1], "--", color=LEADER_COLOR, linewidth=1.5,
             label=None if markers else "virtual leader")
@@ -209,13 +212,14 @@ def _draw_3d(ax, trace, scenario) -> None:
     if z_high - z_low < 1.0:
         z_low, z_high = z_low - 0.5, z_high + 0.5
     label = "obstacle (cylinder)"
-    for obstacle in scenario.model.obstacles:
-        center = getattr(obstacle, "center", None)
+    for index, obstacle in enumerate(scenario.model.obstacles):
+        center = obstacle_center(obstacle, 0.0)
         if center is None:
             continue
+        radius = obstacle_radius(trace, index, obstacle)
         angle, height = np.meshgrid(np.linspace(0, 2 * np.pi, 40), np.array([z_low, z_high]))
-        ax.plot_surface(center[0] + obstacle.radius * np.cos(angle),
-                        center[1] + obstacle.radius * np.sin(angle), height,
+        ax.plot_surface(center[0] + radius * np.cos(angle),
+                        center[1] + radius * np.sin(angle), height,
                         color="0.6", alpha=0.35, linewidth=0, label=label)
         label = None
     leader = trace.leader_position

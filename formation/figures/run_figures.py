@@ -5,7 +5,8 @@ The commands call these in one line each, after their own files are written:
 ==================  =====================================================================
 command             writes
 ==================  =====================================================================
-simulate            ``paths.png``, ``error.png`` (:func:`write_simulation_figures`)
+simulate            ``paths.png``, ``error.png``, ``filter.png`` with a safety filter
+                    (:func:`write_simulation_figures`)
 simulate (several)  ``error.png`` overlay, ``simulate.json``, one run directory per design
 optimize            ``convergence.png``, ``paths.png``, ``error.png``, ``safety.json`` of the best
 compare             ``convergence.png``, ``paths.png``, ``error.png``, ``safety.json`` of the best
@@ -93,13 +94,18 @@ def _word(value) -> str:
 
 
 def write_simulation_figures(out: Path, scenario, trace, row: dict, label: str = "this design") -> None:
-    """``paths.png`` and ``error.png`` of one recorded run."""
+    """``paths.png`` and ``error.png`` of one recorded run, and ``filter.png`` (when the safety
+    filter acted, :mod:`~formation.figures.filter_activity`) for a run with a safety filter."""
     from ..output import save_figure
     from .error import error_figure
+    from .filter_activity import FILTER_FIGURE, filter_activity, filter_figure
     from .paths import plot_paths
 
     save_figure(plot_paths(trace, scenario, row.get("settling_time")), out / "paths.png")
     save_figure(error_figure(scenario, [trace], [label], [row.get("settling_time")]), out / "error.png")
+    activity = filter_activity(trace, row)
+    if activity is not None:
+        save_figure(filter_figure(trace, activity), out / FILTER_FIGURE)
 
 
 def write_best_design_figures(out: Path, scenario, design, label: str = "best design") -> dict:

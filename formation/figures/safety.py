@@ -1,4 +1,5 @@
-"""Safety summary of a recorded run: closest approaches and when, saturation, peak speed.
+"""Safety summary of a recorded run: closest approaches and when, saturation, peak speed, and
+when the safety filter acted.
 
 The values (closest agent pair, closest obstacle approach, saturated
 agent-steps, peak speed) are the run's metrics, exactly as its JSON reports
@@ -7,6 +8,9 @@ component's ``max_speed`` when it declares one.
 """
 
 from __future__ import annotations
+
+from .canvas import obstacle_clearance
+from .filter_activity import filter_activity
 
 SAFETY_FILE = "safety.json"
 
@@ -31,6 +35,9 @@ def safety_summary(trace, scenario, row: dict) -> dict:
         ``saturated_steps``: ``{"value", "agent_steps", "share"}``;
         ``peak_speed``: ``{"value", "time", "agent", "limit"}``; ``None`` where
         the scenario has no such metric. Times in s, distances in m, speeds m/s.
+        ``filter``: when the safety filter acted
+        (:func:`~formation.figures.filter_activity.filter_activity`), ``None``
+        when the run recorded no filter.
     """
     import numpy as np
 
@@ -66,6 +73,9 @@ def safety_summary(trace, scenario, row: dict) -> dict:
                                  "over_limit": None if limit is None else bool(row["peak_speed"] > limit + 1e-9)}
     else:
         summary["peak_speed"] = None
+    summary["filter"] = filter_activity(trace, row)
+    if summary["filter"] is None and getattr(scenario.model, "filter", None) is not None:
+        summary["filter"] = {"recorded": False}      # a trajectory written without the record
     return summary
 
 
@@ -76,8 +86,7 @@ def _obstacle(trace, scenario, row, limit):
         return None
     best = None
     for index, obstacle in enumerate(scenario.model.obstacles):
-        distance, _ = obstacle.measure(trace.positions)
-        clearance = distance - obstacle.radius
+        clearance = obstacle_clearance(trace, index, obstacle)
         step, agent = np.unravel_index(int(np.argmin(clearance)), clearance.shape)
         if best is None or clearance[step, agent] < best[0]:
             best = (float(clearance[step, agent]), float(trace.time[step]), int(agent) + 1, index)

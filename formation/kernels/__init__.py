@@ -151,6 +151,10 @@ class _Kernels:
         return {name: value for name, value in self.__dict__.items()
                 if not name.endswith("reads") and value is not None}
 
+    def missing(self, cls: type) -> str | None:
+        """Why these kernels cannot stand for ``cls``'s numpy methods, or ``None``."""
+        return None
+
 
 _FILTER_READS = frozenset({"filter_active", "filter_change", "filter_infeasibility", "barrier"})
 _CONTROL_READS = frozenset(READS) - {"acceleration", "saturated", "closest_pair_distance",
@@ -164,13 +168,15 @@ class TermKernels(_Kernels):
     ``accelerate(i, gain, data, tune, *reads) -> (ax, ay, az)``: agent ``i``'s
     contribution (``az`` unused in 2-D), ``gain`` the active mode's gain.
     ``prepare(data, tune, *prepare_reads)``, optional: once per step before
-    the agents (e.g. fill ``scratch`` with values every agent needs).
+    the agents (e.g. fill ``scratch`` with values every agent needs, or
+    advance a :class:`~formation.interfaces.StatefulTerm`'s ``state``, which
+    is zero at the start and kept from step to step).
     """
 
     accelerate: str = ""
     prepare: str | None = None
     prepare_reads: tuple[str, ...] = ()
-    mirrors: ClassVar = ("acceleration",)
+    mirrors: ClassVar = ("acceleration", "init_state")
     readable: ClassVar = _CONTROL_READS
 
 
@@ -222,11 +228,25 @@ class LeaderKernels(_Kernels):
 @dataclass(frozen=True)
 class ObstacleKernels(_Kernels):
     """An obstacle: ``measure(data, tune, t, x, y, z) -> (distance, dx, dy, dz)`` (the core
-    distance and unit direction of a point, ``z`` 0 in 2-D) and ``radius(data, tune) -> float``."""
+    distance and unit direction of a point at time ``t``, ``z`` 0 in 2-D) and
+    ``radius(data, tune) -> float`` (once per candidate). ``passed(data, tune, t, x, y, z, vx,
+    vy, vz) -> bool``, optional: the leader at ``(x, y, z)`` moving with ``v`` is past the
+    obstacle; without it the loop uses the default rule, ``measure``'s direction . the
+    leader's velocity > 0, so a class that overrides ``passed()`` without one has no kernels."""
 
     measure: str = ""
     radius: str = ""
-    mirrors: ClassVar = ("measure", "passed")
+    passed: str | None = None
+    mirrors: ClassVar = ("measure", "passed", "radius_of")
+
+    def missing(self, cls: type) -> str | None:
+        """A class with a ``passed()`` of its own needs a ``passed`` kernel (the loop's default
+        rule is the interface's)."""
+        definers = [k for k in cls.__mro__ if "passed" in k.__dict__]
+        if self.passed is None and len(definers) > 1:
+            return (f"overrides passed() of {definers[-1].__qualname__} but its kernels name no "
+                    f"passed kernel (the compiled loop would use the default rule)")
+        return None
 
 
 @dataclass(frozen=True)
@@ -316,6 +336,9 @@ def resolve(component, expected: type, layout: Layout) -> tuple[_Kernels, Packed
                        f"{expected.__name__} cannot read")
     if not spec.paths() or any(not path for path in spec.paths().values()):
         raise NoKernel(f"{name}.kernels names no kernel for a required role")
+    why = spec.missing(cls)
+    if why is not None:
+        raise NoKernel(f"{name} {why}")
     packed = component.kernel_pack(layout)
     if not isinstance(packed, Packed):
         raise NoKernel(f"{name}.kernel_pack returned {type(packed).__name__}, expected Packed")

@@ -29,7 +29,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return f
 
 __all__ = ["numba", "njit", "prange", "cgutils", "types", "intrinsic", "compiled", "DRIVER",
-           "PARALLEL", "ONE_RUN", "STEP", "INLINE"]
+           "ONE_RUN", "STEP", "INLINE"]
 
 
 def _no_refcount_option() -> dict:
@@ -51,9 +51,8 @@ STEP = {"error_model": "numpy", **_no_refcount_option()}
 INLINE = {**STEP, "inline": "always"}
 #: one candidate's whole run (allocates its scratch arrays)
 ONE_RUN = {"error_model": "numpy"}
-#: the serial driver, and the parallel one
+#: the driver: without the GIL, so that several threads run it at once
 DRIVER = {"error_model": "numpy", "nogil": True}
-PARALLEL = {"error_model": "numpy", "parallel": True}
 
 def compiled(options: dict):
     """Decorator: ``numba.njit(**options)`` (no disk cache: these helpers are compiled into

@@ -3,7 +3,11 @@
 * ``np.minimum`` / ``np.maximum`` (nan-propagating): :func:`nan_min`, :func:`nan_max`.
 * ``np.add.reduce`` of a contiguous run: numpy's pairwise summation
   (:func:`pairwise_sum`: :func:`block_sum` inline, :func:`pairwise_sum_run` beyond 128 values).
-* ``array ** p``: numpy runs its own inner loop of ``np.power`` (on AVX-512
+* ``array ** p`` for a whole ``p`` (0 to 64): by repeated squaring in both
+  (:func:`whole_power` for numpy arrays, :func:`whole_power_of` in a kernel),
+  the same products in the same order, so identical on every machine and a
+  hundred times cheaper in a kernel than a call of numpy's loop (below).
+* ``array ** p`` for any other ``p``: numpy runs its own inner loop of ``np.power`` (on AVX-512
   machines a SIMD pow that differs from the C library's in the last bit for a
   few percent of arguments). Over a long run one such bit grows into a
   visibly different trajectory, so the obstacle term calls numpy's very loop
@@ -167,6 +171,52 @@ def array_power(power_workspace, values, n, exponent):
     call_ufunc_loop(loop, call)
     for k in range(n):
         values[k] = work[n + 1 + k]
+
+
+#: the largest whole exponent :func:`whole_power` takes (beyond, use ``**``)
+WHOLE_POWER_MAX = 64
+
+
+def is_whole_power(exponent: float) -> bool:
+    """Whether ``exponent`` is a whole number from 0 to :data:`WHOLE_POWER_MAX`."""
+    return float(exponent).is_integer() and 0 <= exponent <= WHOLE_POWER_MAX
+
+
+def whole_power(values: np.ndarray, exponent: int) -> np.ndarray:
+    """``values ** exponent`` for a whole ``exponent`` by repeated squaring (any shape).
+
+    The products are those of :func:`whole_power_of`, in the same order: a
+    kernel that uses it matches this bit for bit, on every machine (``**``
+    goes through the platform's pow, which differs between machines in the
+    last bit for a few percent of arguments).
+    """
+    exponent = int(exponent)
+    if not 0 <= exponent <= WHOLE_POWER_MAX:
+        raise ValueError(f"whole_power takes exponents 0 to {WHOLE_POWER_MAX}, got {exponent}")
+    result = np.ones_like(values, dtype=float)
+    square = np.asarray(values, dtype=float)
+    while exponent > 0:
+        if exponent & 1:
+            result = result * square
+        exponent >>= 1
+        if exponent:
+            square = square * square
+    return result
+
+
+@compiled(STEP)
+def whole_power_of(value, exponent):
+    """:func:`whole_power` of one value: ``value ** exponent``, ``exponent`` a whole number."""
+    result = 1.0
+    square = value
+    q = exponent
+    while q > 0:
+        if q & 1:
+            result = result * square
+        q >>= 1
+        if q:
+            square = square * square
+    return result
 
 
 # -- numpy's power loop ---------------------------------------------------------

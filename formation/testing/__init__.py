@@ -56,22 +56,28 @@ Per group:
 
 ``terms`` (:class:`~formation.interfaces.ControllerTerm`)
     ``acceleration(ctx, params)`` is (B, A, D) float64 and finite; ``params``
-    holds every gain and tunable as (B,) arrays, different per candidate.
+    holds every gain and tunable as (B,) arrays, different per candidate. A
+    :class:`~formation.interfaces.StatefulTerm`'s ``acceleration(ctx, params,
+    state, dt)`` over a whole synthetic run, as a schedule's ``select``.
 ``schedules`` (:class:`~formation.interfaces.GainSchedule`)
     ``modes`` is a non-empty tuple of unique strings; ``init_state`` arrays
     lead with B; ``select`` returns (B,) integers in ``range(len(modes))``.
 ``dynamics`` (:class:`~formation.interfaces.Dynamics`)
-    ``step`` returns new (B, A, D) float64 arrays sharing no memory with its
-    inputs; rest with zero input stays at rest; zero input keeps velocity
-    (unless the instance sets ``conformance_dissipative = True``, e.g. drag).
+    ``step(r, v, u, dt, params)`` returns new (B, A, D) float64 arrays sharing
+    no memory with its inputs, candidate by candidate as batched (``params``
+    differ per candidate); with the instance's own parameters, rest with zero
+    input stays at rest and zero input keeps velocity (unless the instance
+    sets ``conformance_dissipative = True``, e.g. drag).
 ``leaders`` (:class:`~formation.interfaces.Leader`)
     ``state(t, batch)`` gives (batch, D) position and velocity, D in {2, 3},
     every row equal (a function of time only), earlier results unchanged by
     later calls, velocity the (right) derivative of position.
 ``obstacles`` (:class:`~formation.interfaces.Obstacle`)
-    ``radius`` is a finite float >= 0; ``measure`` gives (B, N) distances >= 0
-    and (B, N, D) unit directions pointing away from the core (a small step
-    along them does not bring a point closer); ``passed`` is (B,) bool.
+    ``radius`` is a finite float >= 0 and ``radius_of(params, B)`` (B,) >= 0;
+    ``measure(points, t, params)`` gives (B, N) distances >= 0 and (B, N, D)
+    unit directions pointing away from the core (a small step along them does
+    not bring a point closer), the same at every ``t`` unless the class sets
+    ``moves = True``; ``passed(position, velocity, t, params)`` is (B,) bool.
 ``limits`` (:class:`~formation.interfaces.Limits`)
     ``limit`` gives (B, A, D) float64 and (B, A) bool; unsaturated agents keep
     their command exactly; no command norm grows; limiting twice changes

@@ -113,7 +113,7 @@ class _RunPlan:
         positions = leader_r[:, None, :] + self.offsets * wobble
         velocities = self.leader_v[:, None, :] + self.noise * decay
         for i, c in enumerate(self.circles):
-            latched[:, i] |= c.passed(leader_r, self.leader_v)
+            latched[:, i] |= c.passed(leader_r, self.leader_v, t, {})
         ctx = context(k, t, positions, velocities, leader_r, self.leader_v, self.circles,
                       passed=latched.all(axis=1))
         if stage in ("observe", "control"):
@@ -163,7 +163,7 @@ class TestCircle(Obstacle):
     def validate(self):
         self._center = np.asarray(self.center[:2], dtype=np.float64)
 
-    def measure(self, positions):
+    def measure(self, positions, t, params):
         offset = positions[..., :2] - self._center
         distance = np.sqrt(np.sum(offset**2, axis=-1))
         direction = np.divide(offset, distance[..., None], out=np.zeros_like(offset),
@@ -196,16 +196,17 @@ def context(step, t, positions, velocities, leader_r, leader_v, circles, passed)
     """A StepContext with the obstacles measured as the engine measures them."""
     batch, agents, dim = positions.shape
     if circles:
-        measured = [c.measure(positions) for c in circles]
+        measured = [c.measure(positions, t, {}) for c in circles]
         distance = np.stack([m[0] for m in measured], axis=1)
         direction = np.stack([m[1] for m in measured], axis=1)
-        leader_distance = np.min([c.measure(leader_r[:, None, :])[0][:, 0] for c in circles], axis=0)
-        radii = np.array([c.radius for c in circles], dtype=np.float64)
+        leader_distance = np.min([c.measure(leader_r[:, None, :], t, {})[0][:, 0] for c in circles],
+                                 axis=0)
+        radii = np.stack([c.radius_of({}, batch) for c in circles], axis=1)
     else:
         distance = np.zeros((batch, 0, agents))
         direction = np.zeros((batch, 0, agents, dim))
         leader_distance = np.full(batch, np.inf)
-        radii = np.zeros(0)
+        radii = np.zeros((batch, 0))
         passed = np.ones(batch, dtype=bool)
     return StepContext(step, float(t), positions, velocities, leader_r, leader_v, distance,
                        direction, radii, leader_distance, np.asarray(passed, dtype=bool))

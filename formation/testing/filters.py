@@ -77,9 +77,12 @@ class _NormClip:
 class _DoubleIntegrator:
     """The kit's dynamics double: ``r' = r + v dt + a dt^2 / 2``, ``v' = v + a dt``."""
 
-    def step(self, positions, velocities, acceleration, dt):
+    def step(self, positions, velocities, acceleration, dt, params):
         return (positions + velocities * dt + acceleration * (dt * dt / 2.0),
                 velocities + acceleration * dt)
+
+    def tunable_values(self, params, batch):
+        return {}                      # nothing tunable
 
     def display_name(self):
         return "the kit's double integrator"

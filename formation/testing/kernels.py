@@ -11,18 +11,22 @@ numpy method's on the same context:
 
 ``terms``
     ``prepare`` (if any), then ``accelerate`` for each agent, against
-    ``acceleration(ctx, params)``, on random and crowded contexts.
+    ``acceleration(ctx, params)``, on random and crowded contexts; a
+    :class:`~formation.interfaces.StatefulTerm`'s over a sequence of steps
+    (a synthetic run, random steps), its ``state`` kept from step to step,
+    against ``acceleration(ctx, params, state, dt)``.
 ``dynamics``
     ``start`` (if any), then ``step`` over a few consecutive steps, against
-    ``step(r, v, u, dt)`` (each step from the numpy method's state).
+    ``step(r, v, u, dt, params)`` (each step from the numpy method's state).
 ``limits``
     ``limit`` per agent (command and saturation) against ``limit``, and
     ``limit_speed`` against ``limit_speed``, on commands and velocities
     scaled so that some are clipped.
 ``obstacles``
-    ``measure`` on random points against ``measure``, ``radius`` against
-    ``radius``, and the passage the loop derives from ``measure``
-    (direction . velocity > 0) against ``passed``.
+    ``measure`` on random points at a random time against ``measure``,
+    ``radius`` against ``radius_of``, and the passage the loop computes
+    (the ``passed`` kernel, else ``measure``'s direction . velocity > 0)
+    against ``passed``, each candidate with its own tunables.
 ``schedules``
     ``select`` over a sequence of steps (a synthetic run, and random
     steps), its ``state`` kept from step to step, against ``select`` with
@@ -83,7 +87,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..errors import PluginError
-from ..interfaces import SettlingMetric, StepContext
+from ..interfaces import SettlingMetric, StatefulTerm, StepContext
 from ..kernels import (CheckKernels, DynamicsKernels, Layout, LeaderKernels, LimitsKernels,
                        MetricKernels, NoKernel, ObstacleKernels, Packed, ScheduleKernels,
                        SettlingKernels, TermKernels, resolve)
@@ -345,7 +349,7 @@ def _reads(names, ctx: StepContext, b: int, own: _Own, work: _Workspaces, dt: fl
                       "obstacle_distance", "obstacle_direction", "acceleration"):
             value = _row(getattr(ctx, name), b)
         elif name == "obstacle_radius":
-            value = np.ascontiguousarray(ctx.obstacle_radius, dtype=np.float64)
+            value = _row(ctx.obstacle_radius, b)
         elif name == "leader_obstacle_distance":
             value = float(ctx.leader_obstacle_distance[b])
         elif name == "leader_passed":
@@ -357,7 +361,7 @@ def _reads(names, ctx: StepContext, b: int, own: _Own, work: _Workspaces, dt: fl
         elif name == "closest_pair_distance":
             value = closest_pair_distance(np.asarray(ctx.positions[b]))
         elif name == "min_clearance":
-            value = min_clearance(np.asarray(ctx.obstacle_distance[b]), ctx.obstacle_radius)
+            value = min_clearance(np.asarray(ctx.obstacle_distance[b]), ctx.obstacle_radius[b])
         elif name == "state":
             value = own.state
         elif name == "scratch":
@@ -597,7 +601,9 @@ class _KernelChecker:
 
     # -- terms ----------------------------------------------------------------------------
     def check_terms(self):
-        spec, gain = self.spec, self.cls.gain_params()[0].name
+        if issubclass(self.cls, StatefulTerm):
+            self.check_stateful_terms()
+            return
         for seed in self.seeds:
             for dim, obstacles in self.contexts(seed):
                 layout = Layout(AGENTS, dim, obstacles, DT)
@@ -611,22 +617,51 @@ class _KernelChecker:
                     ctx = build(rng, dim=dim, obstacles=obstacles, stage="control")
                     params = self.tunables(rng, per_candidate=True)
                     expected = self.component.acceleration(ctx, params)
-                    got = np.full((BATCH, AGENTS, dim), np.nan)
-                    for b in range(BATCH):
-                        tune, own = self.tune(params, b), _Own(packed)
-                        if "prepare" in self.functions:
-                            self.call("prepare", packed.data, tune,
-                                      *_reads(spec.prepare_reads, ctx, b, own, work, DT),
-                                      writes=own.arrays)
-                        reads = _reads(spec.reads, ctx, b, own, work, DT)
-                        for i in range(AGENTS):
-                            out = self.vector("accelerate", self.call(
-                                "accelerate", i, float(params[gain][b]), packed.data, tune, *reads,
-                                writes=own.arrays),
-                                3, "ax, ay, az")
-                            got[b, i] = out[:dim]
+                    owns = [_Own(packed) for _ in range(BATCH)]
+                    got = self.term_step(packed, work, ctx, params, owns)
                     self.compare("accelerate", got, expected, "acceleration()",
                                  ("candidate", "agent", "axis"), f" ({variant} context)")
+
+    def term_step(self, packed, work, ctx, params, owns):
+        """The loop's control step of a term for every candidate: ``prepare``, then
+        ``accelerate`` for each agent; (B, A, D)."""
+        spec, gain = self.spec, self.cls.gain_params()[0].name
+        dim = ctx.positions.shape[-1]
+        got = np.full((BATCH, AGENTS, dim), np.nan)
+        for b in range(BATCH):
+            tune, own = self.tune(params, b), owns[b]
+            if "prepare" in self.functions:
+                self.call("prepare", packed.data, tune,
+                          *_reads(spec.prepare_reads, ctx, b, own, work, DT), writes=own.arrays)
+            reads = _reads(spec.reads, ctx, b, own, work, DT)
+            for i in range(AGENTS):
+                out = self.vector("accelerate", self.call(
+                    "accelerate", i, float(params[gain][b]), packed.data, tune, *reads,
+                    writes=own.arrays), 3, "ax, ay, az")
+                got[b, i] = out[:dim]
+        return got
+
+    def check_stateful_terms(self):
+        """Both sides over sequences of control steps, the state kept (zero at the start)."""
+        for seed in self.seeds:
+            for dim, obstacles in self.contexts(seed):
+                layout = Layout(AGENTS, dim, obstacles, DT)
+                packed = self.pack(layout)
+                if packed is None:
+                    continue
+                work = _Workspaces(layout)
+                for number, (variant, steps) in enumerate(self.sequences(seed, dim, obstacles,
+                                                                         "control")):
+                    rng = self.rng(seed, dim, obstacles, number, 11)
+                    params = self.tunables(rng, per_candidate=True)
+                    state = self.component.init_state(BATCH)
+                    owns = [_Own(packed) for _ in range(BATCH)]
+                    for k, ctx in enumerate(steps):
+                        expected = self.component.acceleration(ctx, params, state, DT)
+                        got = self.term_step(packed, work, ctx, params, owns)
+                        self.compare("prepare+accelerate", got, expected, "acceleration()",
+                                     ("candidate", "agent", "axis"),
+                                     f" ({variant}, step {k} of {len(steps)}, state kept)")
 
     # -- dynamics ---------------------------------------------------------------------------
     def check_dynamics(self):
@@ -640,7 +675,7 @@ class _KernelChecker:
                 rng = self.rng(seed, dim, 2)
                 ctx = make_context(rng, dim=dim, obstacles=0, stage="observe")
                 r, v = np.array(ctx.positions), np.array(ctx.velocities)
-                tunes = self.tunables(rng, per_candidate=False)
+                tunes = self.tunables(rng, per_candidate=True)
                 owns = [_Own(packed) for _ in range(BATCH)]
                 for b in range(BATCH):
                     if "start" in self.functions:
@@ -648,7 +683,7 @@ class _KernelChecker:
                                   writes=owns[b].arrays)
                 for k in range(DYNAMICS_STEPS):
                     a = rng.normal(0.0, 1.5, r.shape)
-                    r_np, v_np = self.component.step(r, v, a, DT)
+                    r_np, v_np = self.component.step(r, v, a, DT, tunes)
                     r_k, v_k = np.full_like(r, np.nan), np.full_like(v, np.nan)
                     for b in range(BATCH):
                         rn, vn = np.full(r.shape[1:], np.nan), np.full(r.shape[1:], np.nan)
@@ -711,14 +746,15 @@ class _KernelChecker:
                 if packed is None:
                     continue
                 rng = self.rng(seed, dim, 4)
-                tunes = self.tunables(rng, per_candidate=False)
-                radius = self.call("radius", packed.data, self.tune(tunes, 0))
-                self.compare("radius", np.float64(radius), np.float64(self.component.radius),
-                             "radius", ())
+                tunes = self.tunables(rng, per_candidate=True)
+                radius = [self.call("radius", packed.data, self.tune(tunes, b)) for b in range(BATCH)]
+                self.compare("radius", np.array(radius, dtype=np.float64),
+                             np.asarray(self.component.radius_of(tunes, BATCH), dtype=np.float64),
+                             "radius_of()", ("candidate",))
                 scale = np.where(rng.random((BATCH, POINTS, 1)) < 0.5, 10.0, 60.0)
                 points = rng.uniform(-1.0, 1.0, (BATCH, POINTS, dim)) * scale
                 t = float(rng.uniform(0.0, 100.0))
-                distance, direction = self.component.measure(points)
+                distance, direction = self.component.measure(points, t, tunes)
                 d_k = np.full((BATCH, POINTS), np.nan)
                 dir_k = np.full((BATCH, POINTS, dim), np.nan)
                 for b in range(BATCH):
@@ -728,28 +764,37 @@ class _KernelChecker:
                             "measure", packed.data, self.tune(tunes, b), t, float(points[b, n, 0]),
                             float(points[b, n, 1]), z), 4, "distance, dx, dy, dz")
                         d_k[b, n], dir_k[b, n] = out[0], out[1:1 + dim]
+                detail = f" at t = {t:g} s"
                 self.compare("measure", d_k, distance, "measure()", ("candidate", "point"),
-                             " (distance)")
+                             detail + " (distance)")
                 self.compare("measure", dir_k, direction, "measure()",
-                             ("candidate", "point", "axis"), " (direction)")
+                             ("candidate", "point", "axis"), detail + " (direction)")
                 self.check_passed(packed, tunes, points[:, 0, :], rng, t)
 
     def check_passed(self, packed, tunes, position, rng, t):
-        """The loop's passage, ``direction . velocity > 0`` from ``measure``, against ``passed``."""
+        """The loop's passage (the ``passed`` kernel, else ``measure``'s direction . velocity >
+        0) against ``passed``."""
         velocity = rng.normal(0.0, 5.0, position.shape)
-        expected = np.asarray(self.component.passed(position, velocity))
+        expected = np.asarray(self.component.passed(position, velocity, t, tunes))
         dim = position.shape[1]
         got = np.zeros(BATCH, dtype=bool)
+        own = "passed" in self.functions
         for b in range(BATCH):
             z = float(position[b, 2]) if dim == 3 else 0.0
-            out = self.call("measure", packed.data, self.tune(tunes, b), t, float(position[b, 0]),
-                            float(position[b, 1]), z)
+            vz = float(velocity[b, 2]) if dim == 3 else 0.0
+            point = (t, float(position[b, 0]), float(position[b, 1]), z)
+            if own:
+                got[b] = bool(self.call("passed", packed.data, self.tune(tunes, b), *point,
+                                        float(velocity[b, 0]), float(velocity[b, 1]), vz))
+                continue
+            out = self.call("measure", packed.data, self.tune(tunes, b), *point)
             dot = 0.0
             for d in range(dim):
                 dot += out[1 + d] * float(velocity[b, d])
             got[b] = dot > 0.0
-        self.compare("measure", got, expected, "passed()", ("candidate",),
-                     " (the loop's passage: measure's direction . velocity > 0)")
+        rule = "its passed kernel" if own else "measure's direction . velocity > 0"
+        self.compare("passed" if own else "measure", got, expected, "passed()", ("candidate",),
+                     f" (the loop's passage: {rule})")
 
     # -- leaders ----------------------------------------------------------------------------
     def check_leaders(self):
@@ -909,6 +954,7 @@ _SIGNATURES = {"accelerate": ("i", "gain", "data", "tune"), "prepare": ("data", 
                "limit": ("data", "tune", "ax", "ay", "az"),
                "limit_speed": ("data", "tune", "v_next"),
                "measure": ("data", "tune", "t", "x", "y", "z"), "radius": ("data", "tune"),
+               "passed": ("data", "tune", "t", "x", "y", "z", "vx", "vy", "vz"),
                "state": ("data", "t", "position", "velocity")}
 
 _SEQUENCES: dict = {}

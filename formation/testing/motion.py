@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from .arrays import frozen, pairs
+from .arrays import slice_tree
 from .config import AGENTS, BATCH, DT
 
 STATE = ("positions", "velocities", "acceleration")
@@ -22,24 +22,9 @@ class MotionChecks:
         r = rng.normal(0.0, 10.0, (BATCH, AGENTS, dim))
         v = rng.normal(0.0, 5.0, (BATCH, AGENTS, dim))
         u = rng.normal(0.0, 1.5, (BATCH, AGENTS, dim))
-        copies = [a.copy() for a in (r, v, u)]
-        out = self.call("step", r, v, u, DT)
-        if not isinstance(out, tuple) or len(out) != 2:
-            raise self.fail(f"{self.name}.step must return (positions, velocities), got "
-                            f"{type(out).__name__}")
-        for i, (a, c) in enumerate(zip((r, v, u), copies)):
-            if not np.array_equal(a, c):
-                raise self.fail(f"{self.name}.step mutated its input {STATE[i]}; a component must "
-                                "never write into the arrays it is given")
+        params = self.param_arrays()
+        out = self.pure("step", (r, v, u), 2, STATE, tail=(DT, params))
         self._new_state_arrays(out, (r, v, u), dim)
-        again = self.call("step", *[frozen(c) for c in copies], DT)
-        for a, b, what in pairs(out, again):
-            if not np.array_equal(a, b):
-                raise self.fail(f"{self.name}.step {what} changed between two calls on the same input")
-        for b in range(BATCH):
-            alone = self.call("step", *[c[b:b + 1] for c in copies], DT)
-            for whole, single, what in pairs(out, alone):
-                self.expect_same(whole[b:b + 1], single, "step", what, b)
         self._rest_and_coast(r, v, u)
         self.passed("step: shapes, new arrays, rest and coasting")
 
@@ -52,14 +37,16 @@ class MotionChecks:
                                     f"{label}; it must return new arrays")
 
     def _rest_and_coast(self, r, v, u):
+        """With the instance's own parameters (``conformance_dissipative`` describes them)."""
         zero = np.zeros_like(u)
-        rest_r, rest_v = self.call("step", r, np.zeros_like(v), zero, DT)
+        own = self.instance.tunable_values({}, BATCH)
+        rest_r, rest_v = self.call("step", r, np.zeros_like(v), zero, DT, own)
         if not (np.array_equal(rest_r, r) and np.array_equal(rest_v, np.zeros_like(v))):
             raise self.fail(f"{self.name}.step moved an agent at rest with zero input; rest must be "
                             "an equilibrium")
         if getattr(self.instance, "conformance_dissipative", False):
             return
-        _, coast_v = self.call("step", r, v, zero, DT)
+        _, coast_v = self.call("step", r, v, zero, DT, own)
         if not np.allclose(coast_v, v, rtol=1e-12, atol=1e-12):
             raise self.fail(f"{self.name}.step changed the velocity with zero input (max change "
                             f"{np.max(np.abs(coast_v - v)):g} m/s); zero input must keep velocity "
@@ -118,23 +105,39 @@ class MotionChecks:
 
     # -- obstacles -----------------------------------------------------------------------
     def check_obstacles(self, dim, obstacles):
-        """``measure``: (B, N) distances >= 0, (B, N, D) outward unit directions; ``passed`` (B,) bool."""
+        """``measure``: (B, N) distances >= 0, (B, N, D) outward unit directions; ``radius_of``
+        (B,) finite >= 0; ``passed`` (B,) bool; a geometry that changes with time says so."""
         radius = getattr(self.instance, "radius", None)
         if _number(radius) is None or not math.isfinite(radius) or radius < 0:
             raise self.fail(f"{self.name}.radius must be a finite number >= 0 (the engine reads it), "
                             f"got {radius!r}")
+        params = self.param_arrays()
+        radii = self._radii(params)
         n = AGENTS + 1
-        points = self.rng.normal(0.0, 3.0 * max(radius, 1.0), (BATCH, n, dim))
-        distance, direction = self.pure("measure", (points,), 2, ("positions",))
+        t = float(self.rng.uniform(0.0, 50.0))
+        points = self.rng.normal(0.0, 3.0 * max(float(np.max(radii)), 1.0), (BATCH, n, dim))
+        distance, direction = self.pure("measure", (points,), 2, ("positions",), tail=(t, params))
         self.expect_array(distance, "measure", "distance", (BATCH, n), "(B, N)")
         self.expect_array(direction, "measure", "direction", (BATCH, n, dim), "(B, N, D)")
-        self._outward(points, distance, direction, radius)
+        self._outward(points, distance, direction, radii, t, params)
+        self._moves(points, distance, t, params)
         velocity = self.rng.normal(0.0, 5.0, (BATCH, dim))
-        passed = self.pure("passed", (points[:, 0, :], velocity), 1, ("position", "velocity"))
+        passed = self.pure("passed", (points[:, 0, :], velocity), 1, ("position", "velocity"),
+                           tail=(t, params))
         self.expect_array(passed, "passed", "", (BATCH,), "(B,)", dtype="bool")
-        self.passed("measure and passed: shapes, unit directions")
+        self.passed("measure, radius_of and passed: shapes, unit directions")
 
-    def _outward(self, points, distance, direction, radius):
+    def _radii(self, params):
+        radii = self.call("radius_of", params, BATCH)
+        self.expect_array(radii, "radius_of", "", (BATCH,), "(B,)")
+        if np.any(radii < 0):
+            raise self.fail(f"{self.name}.radius_of returned a negative radius {radii.min():g}")
+        for b in range(BATCH):
+            alone = self.call("radius_of", slice_tree(params, b), 1)
+            self.expect_same(radii[b:b + 1], np.asarray(alone), "radius_of", "output", b)
+        return radii
+
+    def _outward(self, points, distance, direction, radii, t, params):
         if np.any(distance < 0):
             raise self.fail(f"{self.name}.measure returned a negative distance {distance.min():g}")
         norms = np.linalg.norm(direction, axis=-1)
@@ -142,11 +145,22 @@ class MotionChecks:
             worst = norms.flat[np.argmax(np.abs(norms - 1.0))]
             raise self.fail(f"{self.name}.measure returned a direction of norm {worst:g}; directions "
                             "must be unit vectors")
-        step = 1e-3 * max(radius, 1.0)
-        further, _ = self.call("measure", points + step * direction)
+        step = 1e-3 * np.maximum(radii, 1.0)[:, None, None]
+        further, _ = self.call("measure", points + step * direction, t, params)
         if np.any(further < distance - 1e-9 * (1.0 + distance)):
             raise self.fail(f"{self.name}.measure direction points towards the core: a step of "
-                            f"{step:g} m along it brought a point closer; it must point away")
+                            f"{float(np.min(step)):g} m along it brought a point closer; it must "
+                            "point away")
+
+    def _moves(self, points, distance, t, params):
+        """An obstacle that does not declare ``moves`` must measure the same at every time."""
+        if getattr(self.instance, "moves", False):
+            return
+        later, _ = self.call("measure", points, t + 17.0, params)
+        if not np.array_equal(later, distance, equal_nan=True):
+            raise self.fail(f"{self.name}.measure changes with t but {self.name}.moves is False; "
+                            "an obstacle that moves sets moves = True (recorded runs are then "
+                            "measured step by step)")
 
     # -- leaders ---------------------------------------------------------------------------
     def check_leaders(self):

@@ -1,4 +1,5 @@
-"""Stateful groups (schedules, metrics): a whole synthetic run, batched, alone and compacted.
+"""Stateful components (schedules, metrics, stateful terms): a whole synthetic run, batched,
+alone and compacted.
 
 The component's per-candidate ``state`` must behave like the engine expects:
 every array leads with the batch, so removing finished candidates
@@ -12,7 +13,7 @@ import numpy as np
 
 from ..interfaces import SettlingMetric
 from .arrays import copy_tree, freeze_tree, pairs, slice_tree
-from .config import BATCH, DT
+from .config import AGENTS, BATCH, DT
 from .contexts import clone_ctx, make_context, make_run, slice_ctx, snapshot_ctx
 from .stateless import NEVER_WRITE
 
@@ -21,7 +22,8 @@ KEEP = np.arange(BATCH) != 0
 
 
 class StatefulChecks:
-    """Mixin of :class:`~formation.testing.checker.Checker` for schedules and metrics."""
+    """Mixin of :class:`~formation.testing.checker.Checker` for schedules, metrics and
+    stateful terms."""
 
     def stateful_run(self, dim, obstacles, stage, step, outputs):
         """Drive a stateful component over a run batched, one-by-one and compacted.
@@ -104,6 +106,19 @@ class StatefulChecks:
                                 f"range(len(modes)) = range({n_modes})")
 
         self.stateful_run(dim, obstacles, "schedule", step, outputs)
+
+    # -- stateful terms ------------------------------------------------------------------
+    def check_stateful_terms(self, dim, obstacles):
+        """``acceleration(ctx, params, state, dt)``: (B, A, D) float64, finite, over a run."""
+        self.method = "acceleration"
+
+        def step(ctx, params, state):
+            return self.call("acceleration", ctx, params, state, DT)
+
+        def outputs(out, batch):
+            self.expect_array(out, "acceleration", "", (batch, AGENTS, dim), "(B, A, D)")
+
+        self.stateful_run(dim, obstacles, "control", step, outputs)
 
     # -- metrics -------------------------------------------------------------------------
     def check_metrics(self, dim, obstacles):

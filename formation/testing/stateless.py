@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..interfaces import StatefulTerm
 from .arrays import copy_tree, freeze_tree, frozen, pairs, slice_tree, walk_pairs
 from .config import AGENTS, BATCH, CTX_CACHED
 from .contexts import clone_ctx, make_context, slice_ctx, snapshot_ctx
@@ -68,7 +69,11 @@ class StatelessChecks:
                 raise self.fail(f"{self.name}.{method} mutated its input {what}; {NEVER_WRITE}")
 
     def check_terms(self, dim, obstacles):
-        """``acceleration(ctx, params)``: (B, A, D) float64, finite."""
+        """``acceleration(ctx, params)``: (B, A, D) float64, finite (a stateful term: over a run)."""
+        if issubclass(self.cls, StatefulTerm):
+            self.check_stateful_terms(dim, obstacles)
+            return
+
         def validate(out, ctx):
             self.expect_array(out, "acceleration", "", (BATCH, AGENTS, dim), "(B, A, D)")
 
@@ -82,10 +87,15 @@ class StatelessChecks:
         self.stateless("failed", "observe", dim, obstacles, (), validate)
 
     # -- array-in, array-out methods --------------------------------------------------
-    def pure(self, method: str, args: tuple, outputs: int, labels: tuple = ()):
-        """Call an array-in, array-out method: no mutation, read-only, batch == one-by-one."""
+    def pure(self, method: str, args: tuple, outputs: int, labels: tuple = (), tail: tuple = ()):
+        """Call an array-in, array-out method: no mutation, read-only, batch == one-by-one.
+
+        ``args`` are (B, ...) arrays; ``tail`` follows them: scalars (``t``, ``dt``) and
+        per-candidate mappings (``params``), sliced with the batch.
+        """
         copies = [a.copy() for a in args]
-        out = self.call(method, *args)
+        tail_copy = copy_tree(tail)
+        out = self.call(method, *args, *tail)
         if outputs > 1 and (not isinstance(out, tuple) or len(out) != outputs):
             raise self.fail(f"{self.name}.{method} must return a tuple of {outputs} arrays, got "
                             f"{type(out).__name__}")
@@ -93,10 +103,14 @@ class StatelessChecks:
             if not np.array_equal(a, c, equal_nan=True):
                 what = labels[i] if i < len(labels) else f"argument {i}"
                 raise self.fail(f"{self.name}.{method} mutated its input {what}; {NEVER_WRITE}")
-        again = self.call(method, *[frozen(c) for c in copies])
+        for what, before, after in walk_pairs(tail_copy, tail):
+            if not np.array_equal(before, after, equal_nan=True):
+                raise self.fail(f"{self.name}.{method} mutated its input {what}; {NEVER_WRITE}")
+        again = self.call(method, *[frozen(c) for c in copies],
+                          *freeze_tree(copy_tree(tail_copy)))
         self.expect_deterministic(method, out, again)
         for b in range(copies[0].shape[0]):
-            alone = self.call(method, *[c[b:b + 1] for c in copies])
+            alone = self.call(method, *[c[b:b + 1] for c in copies], *slice_tree(tail_copy, b))
             for whole, single, what in pairs(out, alone):
                 self.expect_same(np.asarray(whole)[b:b + 1], single, method, what, b)
         return out
