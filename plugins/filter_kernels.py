@@ -5,34 +5,56 @@ The filter's arithmetic is :mod:`formation.plugins.filter_qp`'s: this module
 compiles copies of those plain functions (the same code objects, with a
 namespace in which they call each other's compiled copies), so the compiled
 backend and the numpy engine run the same operations in the same order.
-The small, scalar ones are inlined into the step loop; the QP and its
-relaxation, which run only for the agents whose command must change, are
-compiled once out of line. Importing this module compiles nothing (numba
-compiles on first call).
+Importing this module compiles nothing (numba compiles on first call).
+
+:func:`cbf_apply` is step 1 of ``filter_qp.filter_agent`` (is the command
+untouched?) written for the step loop, and runs the rest only for an agent
+whose command must change:
+
+- each obstacle row of agent ``i`` is computed as ``filter_qp.barrier_rows``
+  computes it (its normal, rate, braking barrier, ``cbf_lower_bound``) and
+  tested at once, without writing the row matrix;
+- each agent pair's row is computed once per step, when the loop calls the
+  kernel for agent 0 (:func:`pair_table`), into a table in ``scratch``: the
+  two agents' rows of a pair are exact negatives of each other with the same
+  bound and barrier (``x - y == -(y - x)`` and ``(-a) * (-b) == a * b`` in
+  floating point), so agent ``j`` reads agent ``i``'s row negated and gets
+  ``barrier_rows``' numbers bit for bit. This relies on the loop calling the
+  kernel for agents 0, 1, ..., A - 1 in turn with one step's state, as the
+  generated loop and the conformance kit (``formation.testing``) do;
+- only when a row fails (0.3 % of the agent-steps of the paper's designs) is
+  the full problem solved, out of line (:func:`full_problem`): ``barrier_rows``,
+  ``facet_rows`` and ``filter_agent_work``, as before.
 
 The generated loop's file name covers this module's source and filter_qp's
 (every Python file beside a kernel module is part of it), so an edit of
 filter_qp recompiles rather than loads a stale loop.
 
 ``CBF.kernel_pack`` packs ``data`` = (facets M, rho, bound, the M x D facet
-normals) and asks for ``scratch`` (float64) laid out as G (rows x D), b,
-shifted, use (rows each), the agent's clearances (O), u0, out, active, lam
-(D each), Q, R (D x D each), z, c, r (D each), rows = O + A - 1 + M.
+normals) and asks for :func:`scratch_size` float64 values of ``scratch``,
+laid out as G (rows x D), b, shifted, use (rows each), the agent's
+clearances (O), u0, out, active, lam (D each), Q, R (D x D each), z, c, r
+(D each), rows = O + A - 1 + M; then the pair table, :data:`PAIR_WIDTH`
+values per slot ``p * A + q`` (``p < q``): the normal from ``q`` to ``p``
+(3), the pair's braking barrier, its bound for agent ``p``.
 """
 
 from __future__ import annotations
 
+import math
 import types
 
 import numpy as np
 
 from formation.kernels import kernel
-from formation.kernels.npmath import nan_max, pairwise_sum
+from formation.kernels.npmath import pairwise_sum
 
 from . import filter_qp
 
 #: data layout: facet count, inner radius, 2-norm bound, then the facets
 N_FACETS, RHO, BOUND, FACETS = range(4)
+#: values per slot of the pair table: normal (x, y, z), barrier, bound
+PAIR_WIDTH = 5
 
 _INLINE = ("braking_barrier", "cbf_lower_bound", "_dot", "barrier_rows", "facet_rows",
            "untouched")
@@ -64,14 +86,145 @@ filter_agent_work = _COPIES["filter_agent_work"]
 def scratch_size(agents: int, dim: int, obstacles: int, facets: int) -> int:
     """float64 values of scratch :func:`cbf_apply` uses (see the module docstring)."""
     rows = obstacles + agents - 1 + facets
-    return rows * dim + 4 * rows + obstacles + 7 * dim + 2 * dim * dim
+    return (rows * dim + 4 * rows + obstacles + 7 * dim + 2 * dim * dim
+            + PAIR_WIDTH * agents * agents)
+
+
+@kernel
+def pair_table(positions, velocities, dt, gamma, agent_margin, pair_brake, table):
+    """Every agent pair's row as ``filter_qp.barrier_rows`` computes it for the first agent of
+    the pair, into ``table`` (slot ``p * A + q``, ``p < q``: normal, barrier, bound).
+
+    In two passes (normals, rates and distances; then the barriers and bounds), so that the
+    pairs' chains of square roots and divisions overlap.
+    """
+    agents = positions.shape[0]
+    three = positions.shape[1] == 3
+    for p in range(agents):
+        for q in range(p + 1, agents):
+            dx = positions[p, 0] - positions[q, 0]
+            dy = positions[p, 1] - positions[q, 1]
+            squared = 0.0
+            squared += dx * dx
+            squared += dy * dy
+            dz = 0.0
+            if three:
+                dz = positions[p, 2] - positions[q, 2]
+                squared += dz * dz
+            distance = math.sqrt(squared)
+            nx = ny = nz = 0.0
+            if distance > 0.0:
+                nx = dx / distance
+                ny = dy / distance
+                if three:
+                    nz = dz / distance
+            s = 0.0
+            s += nx * (velocities[p, 0] - velocities[q, 0])
+            s += ny * (velocities[p, 1] - velocities[q, 1])
+            if three:
+                s += nz * (velocities[p, 2] - velocities[q, 2])
+            k = PAIR_WIDTH * (p * agents + q)
+            table[k] = nx
+            table[k + 1] = ny
+            table[k + 2] = nz
+            table[k + 3] = distance - agent_margin        # h, until the second pass
+            table[k + 4] = s                              # s, until the second pass
+    for p in range(agents):
+        for q in range(p + 1, agents):
+            k = PAIR_WIDTH * (p * agents + q)
+            h = table[k + 3]
+            s = table[k + 4]
+            table[k + 3] = braking_barrier(h, s, pair_brake)
+            table[k + 4] = 0.5 * cbf_lower_bound(h, s, dt, pair_brake, gamma)
 
 
 @kernel
 def cbf_apply(i, data, tune, dt, positions, velocities, obstacle_distance, obstacle_direction,
               obstacle_radius, scratch, ax, ay, az):
     """Agent ``i``'s filtered command from its nominal ``(ax, ay, az)``, as ``CBF.filter`` computes
-    it: ``(fx, fy, fz, infeasibility, lowest barrier)``."""
+    it: ``(fx, fy, fz, infeasibility, lowest barrier)``.
+
+    Called for agents 0, 1, ... in turn with one step's state (the pair
+    table is filled at agent 0; see the module docstring).
+    """
+    agents = positions.shape[0]
+    three = positions.shape[1] == 3
+    obstacles = obstacle_distance.shape[0]
+    gamma = tune[0]
+    brake = tune[3] * data[RHO]
+    # step 1 of filter_agent (untouched): the clip's scale, then every barrier row, with
+    # barrier_rows' and untouched's operations in their order
+    norm = 0.0
+    norm += ax * ax
+    norm += ay * ay
+    if three:
+        norm += az * az
+    norm = math.sqrt(norm)
+    bound = data[BOUND]
+    scale = bound / norm if norm > bound else 1.0
+    lowest = math.inf
+    meets = True
+    vx = velocities[i, 0]
+    vy = velocities[i, 1]
+    vz = velocities[i, 2] if three else 0.0
+    for o in range(obstacles):
+        nx = obstacle_direction[o, i, 0]
+        ny = obstacle_direction[o, i, 1]
+        s = 0.0
+        s += nx * vx
+        s += ny * vy
+        value = 0.0
+        value += nx * ax
+        value += ny * ay
+        if three:
+            nz = obstacle_direction[o, i, 2]
+            s += nz * vz
+            value += nz * az
+        h = (obstacle_distance[o, i] - obstacle_radius[o]) - tune[1]
+        barrier = braking_barrier(h, s, brake)
+        if barrier < lowest:
+            lowest = barrier
+        b = cbf_lower_bound(h, s, dt, brake, gamma)
+        if value < b or value * scale < b:
+            meets = False
+    table = scratch[scratch.shape[0] - PAIR_WIDTH * agents * agents:]
+    if i == 0:
+        pair_table(positions, velocities, dt, gamma, tune[2], 2.0 * brake, table)
+    if meets:
+        for j in range(agents):
+            if j == i:
+                continue
+            if i < j:            # the pair's row as the table holds it
+                k = PAIR_WIDTH * (i * agents + j)
+                value = 0.0
+                value += table[k] * ax
+                value += table[k + 1] * ay
+                if three:
+                    value += table[k + 2] * az
+            else:                # agent j's row, negated
+                k = PAIR_WIDTH * (j * agents + i)
+                value = 0.0
+                value += -table[k] * ax
+                value += -table[k + 1] * ay
+                if three:
+                    value += -table[k + 2] * az
+            barrier = table[k + 3]
+            if barrier < lowest:
+                lowest = barrier
+            b = table[k + 4]
+            if value < b or value * scale < b:
+                meets = False
+        if meets:
+            return ax, ay, az, 0.0, lowest
+    return full_problem(i, data, tune, dt, positions, velocities, obstacle_distance,
+                        obstacle_direction, obstacle_radius, scratch, ax, ay, az)
+
+
+@kernel(inline="never")
+def full_problem(i, data, tune, dt, positions, velocities, obstacle_distance, obstacle_direction,
+                 obstacle_radius, scratch, ax, ay, az):
+    """:func:`cbf_apply` for an agent whose command must change: its rows written out, then
+    ``filter_agent_work`` (compiled out of line: it runs for few agents)."""
     agents = positions.shape[0]
     dim = positions.shape[1]
     obstacles = obstacle_distance.shape[0]
@@ -97,6 +250,12 @@ def cbf_apply(i, data, tune, dt, positions, velocities, obstacle_distance, obsta
     active = scratch[at + 2 * dim:at + 3 * dim]
     lam = scratch[at + 3 * dim:at + 4 * dim]
     at += 4 * dim
+    Q = scratch[at:at + dim * dim].reshape((dim, dim))
+    R = scratch[at + dim * dim:at + 2 * dim * dim].reshape((dim, dim))
+    at += 2 * dim * dim
+    z = scratch[at:at + dim]
+    c = scratch[at + dim:at + 2 * dim]
+    r = scratch[at + 2 * dim:at + 3 * dim]
     for o in range(obstacles):
         clearance[o] = obstacle_distance[o, i] - obstacle_radius[o]
     u0[0] = ax
@@ -106,16 +265,6 @@ def cbf_apply(i, data, tune, dt, positions, velocities, obstacle_distance, obsta
     n_obs, n_pairs, lowest = barrier_rows(i, positions, velocities, clearance,
                                           obstacle_direction[:, i, :], dt, gamma, tune[1],
                                           tune[2], brake, G, b)
-    meets, scale = untouched(u0, G, b, n_obs + n_pairs, bound)
-    if meets:
-        return ax, ay, az, 0.0, lowest
-    # only for the agents whose command changes (a reshape is not free)
-    Q = scratch[at:at + dim * dim].reshape((dim, dim))
-    R = scratch[at + dim * dim:at + 2 * dim * dim].reshape((dim, dim))
-    at += 2 * dim * dim
-    z = scratch[at:at + dim]
-    c = scratch[at + dim:at + 2 * dim]
-    r = scratch[at + 2 * dim:at + 3 * dim]
     facets = data[FACETS:FACETS + n_facets * dim].reshape((n_facets, dim))
     facet_rows(facets, rho, G, b, n_obs + n_pairs)
     status, infeasibility = filter_agent_work(u0, G, b, n_obs, n_pairs, bound, out, use, shifted,
@@ -146,50 +295,59 @@ def min_barrier_update(data, tune, state, barrier):
 
 @kernel
 def active_steps_update(data, tune, state, filter_active):
+    hit = False
     for i in range(filter_active.shape[0]):
-        if filter_active[i] != 0.0:
-            state[0] += 1.0
-            return
+        hit |= filter_active[i] != 0.0
+    if hit:
+        state[0] += 1.0
 
 
 @kernel
 def infeasible_steps_update(data, tune, state, filter_infeasibility):
+    hit = False
     for i in range(filter_infeasibility.shape[0]):
-        if filter_infeasibility[i] > 0.0:
-            state[0] += 1.0
-            return
+        hit |= filter_infeasibility[i] > 0.0
+    if hit:
+        state[0] += 1.0
 
 
 @kernel
-def _peak(values):
-    """``np.max(values)`` (nan-propagating); ``values`` not empty."""
-    peak = values[0]
-    for i in range(1, values.shape[0]):
-        peak = nan_max(peak, values[i])
-    return peak
+def _fold_peak(peak, values):
+    """``np.maximum(peak, np.max(values))`` as one fold from ``peak`` (nan-propagating; ties keep
+    the earlier value, as ``np.maximum`` and ``np.max`` do)."""
+    for i in range(values.shape[0]):
+        v = values[i]
+        if v > peak or v != v:
+            peak = v
+    return np.nan if peak != peak else peak
 
 
 @kernel
 def peak_infeasibility_update(data, tune, state, filter_infeasibility):
-    if filter_infeasibility.shape[0]:
-        state[0] = nan_max(state[0], _peak(filter_infeasibility))
+    state[0] = _fold_peak(state[0], filter_infeasibility)
 
 
 @kernel
 def peak_change_update(data, tune, state, filter_change):
-    if filter_change.shape[0]:
-        state[0] = nan_max(state[0], _peak(filter_change))
+    state[0] = _fold_peak(state[0], filter_change)
 
 
 @kernel
 def mean_change_update(data, tune, state, filter_change, filter_active, sum_workspace):
     """``sum += np.sum(change)``, ``count += np.sum(active)``, ``value = sum / count`` once
-    ``count > 0`` (numpy's summation order)."""
+    ``count > 0`` (numpy's summation order: below 8 values, one pass from 0.0)."""
     n = filter_change.shape[0]
-    state[1] += 0.0 + pairwise_sum(filter_change, 0, n, sum_workspace)
     count = 0.0
-    for i in range(n):
-        count += filter_active[i]
+    if n < 8:
+        total = 0.0
+        for i in range(n):
+            total += filter_change[i]
+            count += filter_active[i]
+    else:
+        total = pairwise_sum(filter_change, 0, n, sum_workspace)
+        for i in range(n):
+            count += filter_active[i]
+    state[1] += 0.0 + total
     state[2] += count
     if state[2] > 0.0:
         state[0] = state[1] / state[2]

@@ -73,16 +73,16 @@ class CBF(SafetyFilter):
                "obstacle_radius", "scratch"))
 
     def kernel_pack(self, layout):
-        """(facet count, inner radius, bound, the facets); scratch: the rows and the QP's memory
-        (the layout of :mod:`formation.plugins.filter_kernels`)."""
+        """(facet count, inner radius, bound, the facets); scratch: the rows, the QP's memory and
+        the table of pair rows (the layout of :mod:`formation.plugins.filter_kernels`)."""
+        from .filter_kernels import scratch_size
+
         if layout.dim not in (2, 3):
             raise NoKernel(f"{layout.dim}-D agents")
         facets, rho = self.polytope(layout.dim)
-        rows = layout.obstacles + layout.agents - 1 + len(facets)
-        dim = layout.dim
-        scratch = rows * dim + 4 * rows + layout.obstacles + 7 * dim + 2 * dim * dim
         data = np.concatenate([[len(facets), rho, float(self.bound)], np.ravel(facets)])
-        return Packed(data, scratch=scratch)
+        return Packed(data, scratch=scratch_size(layout.agents, layout.dim, layout.obstacles,
+                                                 len(facets)))
 
     def validate(self):
         self.bound = self.max_acceleration

@@ -27,8 +27,7 @@ def command_jacobian(scenario, loop, x0, params=None, filtered=True):
     if filtered:
         rows = len(stencil)
         tunables = {k: np.full(rows, float(v)) for k, v in (params or {}).items()}
-        command, infeasibility, _ = scenario.model.filter.filter(ctx, nominal, tunables, {},
-                                                                 scenario.model.dt)
+        command, _, _ = scenario.model.filter.filter(ctx, nominal, tunables, {}, scenario.model.dt)
         changed = bool(np.any(command != nominal))
     limited, _ = scenario.model.limits.limit(command, ctx.velocities)
     flat = limited.reshape(len(stencil), n)

@@ -8,11 +8,10 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from cli_runner import run
 
 import formation
 from formation.figures.filter_activity import SHOWN_INTERVALS, describe, filter_activity
-
-from cli_runner import run
 
 FMINCON = "24.0777,0.0021,66.2946,16.8299,22.0434,50.8013"
 #: paper-safe with a filter that, for the fmincon design, never has to act

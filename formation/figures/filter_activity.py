@@ -65,8 +65,8 @@ def filter_activity(trace, row: dict | None = None) -> dict | None:
         starts = np.concatenate([[steps[0]], steps[breaks + 1]])
         ends = np.concatenate([steps[breaks], [steps[-1]]])
         intervals = [[float(time[a]), float(time[b]), int(b - a + 1)] for a, b in zip(starts, ends)]
-    out = {"active_steps": _quoted(row, "filter_active_steps", int(len(steps)), int),
-           "steps": int(len(time)),
+    out = {"active_steps": _quoted(row, "filter_active_steps", len(steps), int),
+           "steps": len(time),
            "agent_steps": [int(n) for n in active.sum(axis=0)],
            "first": intervals[0][0] if intervals else None,
            "last": intervals[-1][1] if intervals else None,
@@ -77,7 +77,7 @@ def filter_activity(trace, row: dict | None = None) -> dict | None:
     out["mean_change"] = _quoted(row, "filter_mean_change",
                                  float(changed.mean()) if changed.size else None, float)
     infeasible = np.flatnonzero((infeasibility > 0.0).any(axis=1))
-    out["infeasible_steps"] = _quoted(row, "filter_infeasible_steps", int(len(infeasible)), int)
+    out["infeasible_steps"] = _quoted(row, "filter_infeasible_steps", len(infeasible), int)
     out["peak_infeasibility"] = (_peak(infeasibility, time, row, "filter_peak_infeasibility")
                                  if len(infeasible) else None)
     known = np.flatnonzero(np.isfinite(barrier))

@@ -190,6 +190,12 @@ class FilterKernels(_Kernels):
     The loop records, as the numpy engine does, whether the command changed,
     the change to what the agent gets after the limits and the step's lowest
     barrier, for observers to read (``filter_*``, ``barrier``).
+
+    Within a step the loop calls ``apply`` for agents ``0, 1, ..., A - 1`` in
+    turn, with that step's state and the same ``scratch``, so a kernel may
+    compute what all agents share once, at agent 0, and keep it in its
+    scratch for the others (the built-in CBF does so with its pair rows).
+    The generated loop and the conformance kit both keep this order.
     """
 
     apply: str = ""
