@@ -88,7 +88,8 @@ def echo_table(rows: list[tuple[str, str]]) -> None:
 
 
 def robust_options(command):
-    """``--robust``, ``--draws``, ``--draw-seed``, ``--max-failure-rate``: a statistic over draws."""
+    """``--robust``, ``--draws``, ``--draw-seed``, ``--max-failure-rate``, ``--tie-break``: a
+    statistic over draws."""
     options = [
         click.option("--robust", "robust", default=None, metavar="STAT",
                      help="Minimise a statistic over the scenario's uncertainty draws: worst, "
@@ -100,6 +101,10 @@ def robust_options(command):
                      help="Seed of the draws (default: the scenario's uncertainty.seed)."),
         click.option("--max-failure-rate", type=click.FloatRange(min=0.0, max=1.0), default=None,
                      help="Largest share of draws that may fail (default 0)."),
+        click.option("--tie-break", default=None, metavar="STAT",
+                     help="A second statistic that orders designs of equal --robust statistic, "
+                          "e.g. mean: worst settling times are whole steps, so many tie "
+                          "(default: the scenario's objective.robust.tie_break, else none)."),
     ]
     for option in reversed(options):
         command = option(command)

@@ -30,7 +30,7 @@ from formation.cli.validation import name_list
               help="Write each run to DIR/METHOD/seed-S, plus DIR/compare.json and DIR/convergence.png.")
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON.")
 def compare(scenario, methods, budget, seeds, options, prefilter, robust, draws, draw_seed,
-            max_failure_rate, workers, scheduler, overrides, out, as_json):
+            max_failure_rate, tie_break, workers, scheduler, overrides, out, as_json):
     """Run every method of --methods with the same budget on seeds 0 .. K-1 of SCENARIO.
 
     Prints best / median / worst objective, evaluations and wall time per
@@ -49,7 +49,8 @@ def compare(scenario, methods, budget, seeds, options, prefilter, robust, draws,
         document = run_compare(loaded, methods, budget, seeds, robust, draws, draw_seed,
                                max_failure_rate, prefilter, executor, out,
                                progress=lambda name, seed: Progress(budget, f"{name} seed {seed}"),
-                               options=parse_method_options(options, methods))
+                               options=parse_method_options(options, methods),
+                               tie_break=tie_break)
     document.pop("histories")
     if as_json:
         echo_json(document)

@@ -38,8 +38,8 @@ from formation.cli.validation import SEED
               help="Run directory: evaluations.csv, best.yaml, result.json (resumed if present).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
 def optimize(scenario, method, budget, seed, options, prefilter, robust, draws, draw_seed,
-             max_failure_rate, validate, validate_rounds, validate_add, workers, scheduler,
-             overrides, out, as_json):
+             max_failure_rate, tie_break, validate, validate_rounds, validate_add, workers,
+             scheduler, overrides, out, as_json):
     """Tune the design vector of SCENARIO (default: the bundled paper scenario).
 
     Every optimiser stops at the same evaluation budget; every evaluation is
@@ -63,7 +63,7 @@ def optimize(scenario, method, budget, seed, options, prefilter, robust, draws, 
     with open_executor(workers, scheduler) as executor, Progress(budget, method) as progress:
         study = run_optimize(loaded, method, budget, seed, parse_options(options), robust, draws,
                              draw_seed, max_failure_rate, prefilter, executor, out,
-                             listeners=[progress], validate=validation)
+                             listeners=[progress], validate=validation, tie_break=tie_break)
     if as_json:
         echo_json(study.summary)
     else:
@@ -105,7 +105,9 @@ def print_table(scenario, summary: dict) -> None:
                f"{'feasible' if summary['feasible'] else 'NOT feasible'})")
     robust = summary.get("robust")
     if robust:
-        click.echo(f"robust: {robust['statistic']} of {summary['objective']} over {robust['draws']} draws "
+        ties = f" (ties broken by the {robust['tie_break']})" if robust.get("tie_break") else ""
+        click.echo(f"robust: {robust['statistic']} of {summary['objective']}{ties} over "
+                   f"{robust['draws']} draws "
                    f"(seed {robust['seed']}), at most {robust['max_failure_rate']:g} of them "
                    f"failed; {robust['simulations']} simulations, "
                    f"{robust['skipped_by_racing']} skipped by racing")

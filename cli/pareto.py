@@ -59,7 +59,7 @@ from formation.cli.validation import PYMOO_SEED, declared
 @click.option("--json", "as_json", is_flag=True, help="Print the front and hypervolume as JSON.")
 def pareto(scenario, objectives, budget, seed, seeds, pop_size, constraints, init_from, extreme_method,
            extreme_share, refine_share, options, prefilter, log_objectives, reference_point, marks, robust, draws,
-           draw_seed, max_failure_rate, workers, scheduler, overrides, out, as_json):
+           draw_seed, max_failure_rate, tie_break, workers, scheduler, overrides, out, as_json):
     """Find the non-dominated designs of SCENARIO for two or more metrics.
 
     Failures (collision, obstacle hit, never settled) and --constraint floors
@@ -86,7 +86,8 @@ def pareto(scenario, objectives, budget, seed, seeds, pop_size, constraints, ini
             loaded, objectives.split(",") if objectives else None, budget, seed, seeds, pop_size,
             constraints, init_from, extreme_method, extreme_share, parse_options(options),
             prefilter, log_objectives, reference_point, marks, robust, draws, draw_seed,
-            max_failure_rate, executor, out, progress, refine_share=refine_share)
+            max_failure_rate, executor, out, progress, refine_share=refine_share,
+            tie_break=tie_break)
     if as_json:
         echo_json(report)
     elif seeds == 1:

@@ -17,6 +17,7 @@ Example::
         seed: null
         max_failure_rate: 0.0   # share of draws that may fail
         race: true              # worst: skip a candidate's draws once it cannot be the best
+        tie_break: mean         # orders designs of equal worst case (null: none)
 
 In penalty mode a run outside a constraint's bound scores the penalty too.
 """
@@ -26,7 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from .params import REQUIRED, Param
-from .robust import RobustError, RobustSpec, parse_statistic
+from .robust import RobustError, RobustSpec, parse_statistic, parse_tie_break
 from .validate import Where
 
 FIELDS = (
@@ -49,6 +50,8 @@ ROBUST_FIELDS = (
           upper=1.0),
     Param("race", "-", "worst: skip a candidate's remaining draws once it cannot be the best",
           True, kind="bool"),
+    Param("tie_break", "-", "a second statistic (e.g. mean) that orders designs of equal "
+          "statistic (null: none)", None, kind="str", optional=True),
 )
 BOUND_METRIC = Param("metric", "-", "result name of the constrained metric", REQUIRED, kind="str")
 BOUND_MIN = Param("min", "-", "the metric must be at least this", None, optional=True)
@@ -136,6 +139,13 @@ def _robust(w: Where, node) -> RobustSpec | None:
     except RobustError as exc:
         raise w.error(section, "statistic", f"{path}.statistic",
                       str(exc).partition(": ")[2]) from None
+    if values["tie_break"] is not None:
+        try:
+            values["tie_break"] = parse_tie_break(values["tie_break"], values["statistic"],
+                                                  f"{path}.tie_break")
+        except RobustError as exc:
+            raise w.error(section, "tie_break", f"{path}.tie_break",
+                          str(exc).partition(": ")[2]) from None
     return RobustSpec(**values)
 
 

@@ -22,12 +22,22 @@ PYMOO_SEED_MAX = 2**32 - 1
 CONSTRAINT = re.compile(r"^\s*([A-Za-z_][\w]*)\s*(>=|<=)\s*([-+0-9.eE]+)\s*$")
 
 
+def check_no_tie_break(spec) -> None:
+    """A front compares designs by dominance, not by one objective: refuse a tie-break."""
+    from .robust import RobustError
+
+    if spec.robust is not None and spec.robust.tie_break is not None:
+        raise RobustError("--tie-break: only for optimize and compare (a front ranks designs "
+                          "by dominance over its objectives' statistics); remove it (or the "
+                          "scenario's objective.robust.tie_break)")
+
+
 def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds: int = 1,
            pop_size: int = 100, constraints=(), initial_from=(), extremes: str = "cmaes",
            extreme_share=None, options: dict | None = None, prefilter: str = "none",
            log_objectives=None, reference_point=None, marks=(), robust=None, draws=None,
            draw_seed=None, max_failure_rate=None, executor=None, out=None, progress=None,
-           refine_share=None) -> dict:
+           refine_share=None, tie_break=None) -> dict:
     """The non-dominated front of ``objectives`` (what ``formation pareto --json`` prints).
 
     Parameters
@@ -52,7 +62,10 @@ def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds
     marks : sequence of path
         best.yaml files whose designs to mark on the plot.
     robust, draws, draw_seed, max_failure_rate : optional
-        Every objective a statistic over the uncertainty draws.
+        Every objective a statistic over the uncertainty draws
+        (:func:`~formation.studies.robust_objective`).
+    tie_break : optional
+        Refused (:func:`check_no_tie_break`): accepted only to say so.
     executor : Executor, optional
     out : str or Path, optional
         The study's directory (with ``seeds > 1``: ``out/seed-S`` per seed).
@@ -85,7 +98,9 @@ def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds
                            else tuple(extreme_share), dict(options or {}))
     search.shares(len(metrics))
     refinement = Refinement() if refine_share is None else Refinement(share=float(refine_share))
-    study = {"spec": robust_objective(scenario, robust, draws, draw_seed, max_failure_rate),
+    spec = robust_objective(scenario, robust, draws, draw_seed, max_failure_rate, tie_break)
+    check_no_tie_break(spec)
+    study = {"spec": spec,
              "initial": designs_from_runs(initial_from, scenario), "extremes": search,
              "log_objectives": logged, "refinement": refinement}
     if prefilter != "none":  # absent otherwise: earlier run directories stay resumable

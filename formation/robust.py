@@ -91,6 +91,17 @@ def parse_statistic(text: str, where: str = "--robust") -> Statistic:
     return Statistic(kind, value)
 
 
+def parse_tie_break(text, statistic: Statistic, where: str = "--tie-break") -> Statistic | None:
+    """A tie-break statistic (``none``: ``None``) other than ``statistic`` itself."""
+    if text is None or str(text).strip() == "none":
+        return None
+    tie = parse_statistic(text, where)
+    if tie == statistic:
+        raise RobustError(f"{where}: expected a statistic other than the objective's "
+                          f"({statistic.label}) or none, got {text!r}")
+    return tie
+
+
 @dataclass(frozen=True)
 class RobustSpec:
     """What a robust study minimises.
@@ -110,6 +121,11 @@ class RobustSpec:
         Draws (``{path: value}`` each) simulated after the ``draws`` sampled
         ones: the failed validation draws a validated study
         (:class:`Validation`) adds to the training set.
+    tie_break : Statistic or None
+        A second statistic that orders designs whose ``statistic`` is equal
+        (settling times are whole steps, so many worst cases are): the
+        objective moves by less than :data:`TIE_WEIGHT` towards designs whose
+        ``tie_break`` is better (:func:`tie_broken`).
     """
 
     statistic: Statistic = field(default_factory=Statistic)
@@ -118,13 +134,35 @@ class RobustSpec:
     max_failure_rate: float = 0.0
     race: bool = True
     extra_draws: tuple = ()
+    tie_break: Statistic | None = None
 
     def as_dict(self) -> dict:
         out = {"statistic": self.statistic.label, "draws": self.draws, "seed": self.seed,
                "max_failure_rate": self.max_failure_rate, "race": self.race}
         if self.extra_draws:  # absent otherwise: earlier run directories stay resumable
             out["extra_draws"] = [dict(d) for d in self.extra_draws]
+        if self.tie_break is not None:  # likewise
+            out["tie_break"] = self.tie_break.label
         return out
+
+
+#: Largest move of a robust objective by its tie-break statistic (in the metric's unit):
+#: far below one step of a settling time, so it never reverses a difference of worst cases
+TIE_WEIGHT = 1e-6
+
+
+def tie_broken(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray:
+    """``primary`` moved by less than :data:`TIE_WEIGHT` in the direction of ``secondary``.
+
+    Both (C,) are to be minimised. The move is ``TIE_WEIGHT * d / (1 + |d|)``
+    with ``d = secondary - primary``: strictly increasing in ``secondary``
+    and bounded, so racing can still rule a candidate out on its primary
+    statistic alone (``primary - TIE_WEIGHT >= incumbent``). Rows where
+    either is ``nan`` keep ``primary``.
+    """
+    gap = secondary - primary
+    move = TIE_WEIGHT * gap / (1.0 + np.abs(gap))
+    return np.where(np.isnan(move), primary, primary + move)
 
 
 @dataclass(frozen=True)

@@ -9,13 +9,22 @@ that did not fail; beyond it the candidate scores the penalty (penalty mode)
 or violates ``failure rate <= max`` (constraint mode, where each check's and
 bound's margin over the draws is a constraint too).
 
+A ``tie_break`` statistic (for example the mean) orders designs whose
+statistic is equal: the objective moves by less than ``TIE_WEIGHT`` towards
+the better tie-break (:func:`~formation.robust.tie_broken`). Worst settling
+times are whole steps, so without it many designs tie and an optimiser
+drifts on their plateau.
+
 Racing (``worst`` statistic, ``race: true``): draws are simulated in stages
 of 8, 8, 16, 32, ... A candidate that has failed too often, or whose worst
 draw so far already reaches the best feasible objective found (the
 incumbent), cannot become the best: its remaining draws are skipped, and
 every run stops once its settling time reaches the incumbent's. Its
 recorded figures are then bounds (the true worst is at least that), which is
-all an optimiser needs to rank it below the incumbent.
+all an optimiser needs to rank it below the incumbent. With a tie-break the
+cut is ``worst - TIE_WEIGHT >= incumbent``, and runs stop at the incumbent
+plus ``TIE_WEIGHT``, so a candidate that ties the incumbent's worst case is
+simulated on every draw.
 """
 
 from __future__ import annotations
@@ -29,7 +38,7 @@ import numpy as np
 from .draws import DrawSet, tighter_cap
 from .objective import bound_labels
 from .problem import Evaluation
-from .robust import NEVER_SETTLED, Statistic, check_robust, draw_failures
+from .robust import NEVER_SETTLED, TIE_WEIGHT, Statistic, check_robust, draw_failures, tie_broken
 
 EXTRA_METRICS = ("mean", "median", "p95", "worst")
 FIRST_STAGE = 8
@@ -69,6 +78,8 @@ class RobustEvaluator:
         self.senses = {m.result_name: m.sense for m in model.all_metrics}
         self.base_names = [m.result_name for m in model.all_metrics]
         self.racing = self.robust.race and self.robust.statistic.kind == "worst"
+        # how far below its worst case a tie-break can move a candidate's objective
+        self.tie_slack = TIE_WEIGHT if self.robust.tie_break is not None else 0.0
         self.simulated = 0       # runs simulated
         self.skipped = 0         # runs racing made unnecessary
         self.simulated_steps = 0
@@ -94,8 +105,8 @@ class RobustEvaluator:
         start = time.perf_counter()
         design = np.atleast_2d(design)
         candidates = len(design)
-        cap = incumbent if self.racing and incumbent is not None and np.isfinite(incumbent) \
-            and self.spec.metric == self.settling else None
+        cap = incumbent + self.tie_slack if self.racing and incumbent is not None \
+            and np.isfinite(incumbent) and self.spec.metric == self.settling else None
         shape = (candidates, self.count)
         metrics = {n: np.full(shape, np.nan) for n in self.base_names}
         failure = np.full(shape, None, dtype=object)
@@ -169,7 +180,7 @@ class RobustEvaluator:
         values = self._values(metrics, partial, failed | ~done)
         worst = Statistic("worst").reduce(values, self.senses.get(self.spec.metric, "min"))
         sign = -1.0 if self.senses.get(self.spec.metric) == "max" else 1.0
-        return too_many | (sign * worst >= incumbent)
+        return too_many | (sign * worst - self.tie_slack >= incumbent)
 
     def _failed(self, metrics, failure) -> np.ndarray:
         """Draws that failed: a check fired, never settled, or outside a metric bound (C, K)."""
@@ -196,11 +207,15 @@ class RobustEvaluator:
         failures = np.sum(failed, axis=1)
         rate = failures / np.maximum(simulated, 1)
         sense = self.senses.get(spec.metric, "min")
-        objective = robust.statistic.reduce(self._values(metrics, partial, failed | ~done), sense)
+        admitted = self._values(metrics, partial, failed | ~done)
+        objective = robust.statistic.reduce(admitted, sense)
         all_failed = np.isnan(objective)
         fallback = robust.statistic.reduce(self._values(metrics, partial, ~done), sense)
         if sense == "max":
             objective, fallback = -objective, -fallback
+        if robust.tie_break is not None:
+            sign = -1.0 if sense == "max" else 1.0
+            objective = tie_broken(objective, sign * robust.tie_break.reduce(admitted, sense))
         admissible = failures <= self.allowed
         if spec.failure == "constraint":
             constraints = self._constraints(metrics, failure, failed, done, rate)

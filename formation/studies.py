@@ -62,7 +62,8 @@ class StudyReport:
         return self.summary["feasible"]
 
 
-def robust_objective(scenario, statistic=None, draws=None, seed=None, max_failure_rate=None):
+def robust_objective(scenario, statistic=None, draws=None, seed=None, max_failure_rate=None,
+                     tie_break=None):
     """The scenario's objective section with robust settings applied.
 
     Parameters
@@ -72,18 +73,23 @@ def robust_objective(scenario, statistic=None, draws=None, seed=None, max_failur
         scenario's ``objective.robust`` (or the nominal objective).
     draws, seed, max_failure_rate : optional
         Override the robust section's (or the uncertainty section's) values.
+    tie_break : str or Statistic, optional
+        A second statistic that orders designs of equal statistic (``"mean"``;
+        ``"none"`` removes the section's).
 
     Raises
     ------
     RobustError
         A robust setting without a statistic, or a scenario without uncertainty.
     """
-    from .robust import RobustError, RobustSpec, Statistic, check_robust, parse_statistic
+    from .robust import (RobustError, RobustSpec, Statistic, check_robust, parse_statistic,
+                         parse_tie_break)
 
     spec = scenario.objective
     if statistic is None and spec.robust is None:
         given = [name for name, value in (("--draws", draws), ("--draw-seed", seed),
-                                          ("--max-failure-rate", max_failure_rate))
+                                          ("--max-failure-rate", max_failure_rate),
+                                          ("--tie-break", tie_break))
                  if value is not None]
         if given:
             raise RobustError(f"{given[0]}: only with --robust STAT (or objective.robust in the "
@@ -95,14 +101,22 @@ def robust_objective(scenario, statistic=None, draws=None, seed=None, max_failur
     if statistic is not None:
         changes["statistic"] = statistic if isinstance(statistic, Statistic) else \
             parse_statistic(statistic)
-    return dataclasses.replace(spec, robust=dataclasses.replace(spec.robust or RobustSpec(),
-                                                                **changes))
+    robust = dataclasses.replace(spec.robust or RobustSpec(), **changes)
+    if tie_break is not None:
+        tie = tie_break if isinstance(tie_break, Statistic) else \
+            parse_tie_break(tie_break, robust.statistic)
+        robust = dataclasses.replace(robust, tie_break=tie)
+    if robust.tie_break is not None and robust.tie_break == robust.statistic:
+        raise RobustError(f"--robust {robust.statistic.label}: the scenario's "
+                          f"objective.robust.tie_break is the same statistic; choose another "
+                          f"or --tie-break none")
+    return dataclasses.replace(spec, robust=robust)
 
 
 def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: int = 0,
              options: dict | None = None, robust=None, draws=None, draw_seed=None,
              max_failure_rate=None, prefilter: str = "none", executor=None, out=None,
-             listeners=(), validate=None) -> StudyReport:
+             listeners=(), validate=None, tie_break=None) -> StudyReport:
     """Tune the scenario's design vector with an optimiser plug-in.
 
     Parameters
@@ -113,7 +127,7 @@ def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: 
     budget, seed : int
     options : dict, optional
         The optimiser's parameters (``{"pop_size": 50}``).
-    robust, draws, draw_seed, max_failure_rate : optional
+    robust, draws, draw_seed, max_failure_rate, tie_break : optional
         A statistic over the uncertainty draws (see :func:`robust_objective`).
     prefilter : {"none", "stability"}
     executor : Executor, optional
@@ -139,7 +153,7 @@ def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: 
     """
     from .study import run_study
 
-    spec = robust_objective(scenario, robust, draws, draw_seed, max_failure_rate)
+    spec = robust_objective(scenario, robust, draws, draw_seed, max_failure_rate, tie_break)
     out = None if out is None else Path(out)
     if validate is not None:
         return _validated(scenario, method, budget, seed, dict(options or {}), spec, validate,
@@ -291,12 +305,14 @@ def summarise(scenario, method: str, seed: int, result, initial: float | None,
 
 def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, draws=None,
             draw_seed=None, max_failure_rate=None, prefilter: str = "none", executor=None,
-            out=None, progress=None, options: dict | None = None) -> dict:
+            out=None, progress=None, options: dict | None = None, tie_break=None) -> dict:
     """Every method on the same budget and seeds 0 .. seeds-1 (``formation compare --json``).
 
     Parameters
     ----------
     methods : sequence of str
+    robust, draws, draw_seed, max_failure_rate, tie_break : optional
+        As for :func:`optimize`.
     progress : callable, optional
         ``progress(method, seed)`` returns a listener for that run (or ``None``).
     options : dict, optional
@@ -319,7 +335,7 @@ def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, 
     options = {name: dict(values) for name, values in (options or {}).items()}
     for name in methods:  # fail on a misspelt method or option before any run starts
         registry().get("optimisers", name)(**options.get(name, {}))
-    spec = robust_objective(scenario, robust, draws, draw_seed, max_failure_rate)
+    spec = robust_objective(scenario, robust, draws, draw_seed, max_failure_rate, tie_break)
     out = None if out is None else Path(out)
     identity = {"scenario": scenario.source, "methods": methods, "budget": budget, "seeds": seeds,
                 "prefilter": prefilter, "objective": spec.identity()}

@@ -14,8 +14,14 @@ whose command must change:
 - each obstacle row of agent ``i`` is computed as ``filter_qp.barrier_rows``
   computes it (its normal, rate, braking barrier, ``cbf_lower_bound``) and
   tested at once, without writing the row matrix;
+- a row's bound (``cbf_lower_bound``: a square root and two divisions) is
+  computed only when :func:`slack_proven` cannot show, from the bound's
+  first operations and the command's L1 norm, that the row holds for the
+  command whatever the bound's last bits (most rows of the paper's far-apart
+  agents): the barrier, and so the lowest barrier, is always computed;
 - each agent pair's row is computed once per step, when the loop calls the
-  kernel for agent 0 (:func:`pair_table`), into a table in ``scratch``: the
+  kernel for agent 0 (:func:`pair_table`; its bound when an agent first
+  needs it, :func:`pair_bound`), into a table in ``scratch``: the
   two agents' rows of a pair are exact negatives of each other with the same
   bound and barrier (``x - y == -(y - x)`` and ``(-a) * (-b) == a * b`` in
   floating point), so agent ``j`` reads agent ``i``'s row negated and gets
@@ -36,7 +42,9 @@ laid out as G (rows x D), b, shifted, use (rows each), the agent's
 clearances (O), u0, out, active, lam (D each), Q, R (D x D each), z, c, r
 (D each), rows = O + A - 1 + M; then the pair table, :data:`PAIR_WIDTH`
 values per slot ``p * A + q`` (``p < q``): the normal from ``q`` to ``p``
-(3), the pair's braking barrier, its bound for agent ``p``.
+(3), the pair's braking barrier, its bound for agent ``p`` (once known), its
+``h`` and ``s``, the bound's ``c`` (:func:`bound_margin`), 1 once the bound is
+known (else 0).
 """
 
 from __future__ import annotations
@@ -53,8 +61,9 @@ from . import filter_qp
 
 #: data layout: facet count, inner radius, 2-norm bound, then the facets
 N_FACETS, RHO, BOUND, FACETS = range(4)
-#: values per slot of the pair table: normal (x, y, z), barrier, bound
-PAIR_WIDTH = 5
+#: values per slot of the pair table: normal (x, y, z), barrier, bound, h, s, the bound's c,
+#: whether the bound is known
+PAIR_WIDTH = 9
 
 _INLINE = ("braking_barrier", "cbf_lower_bound", "_dot", "barrier_rows", "facet_rows",
            "untouched")
@@ -92,11 +101,13 @@ def scratch_size(agents: int, dim: int, obstacles: int, facets: int) -> int:
 
 @kernel
 def pair_table(positions, velocities, dt, gamma, agent_margin, pair_brake, table):
-    """Every agent pair's row as ``filter_qp.barrier_rows`` computes it for the first agent of
-    the pair, into ``table`` (slot ``p * A + q``, ``p < q``: normal, barrier, bound).
+    """Every agent pair's normal, barrier and the start of its bound as ``filter_qp.barrier_rows``
+    computes them for the first agent of the pair, into ``table`` (slot ``p * A + q``, ``p < q``:
+    normal, barrier, bound (not yet), h, s, the bound's ``c``, whether the bound is known).
 
-    In two passes (normals, rates and distances; then the barriers and bounds), so that the
-    pairs' chains of square roots and divisions overlap.
+    In two passes (normals, rates and distances; then the barriers), so that the pairs' chains
+    of square roots and divisions overlap. The bound itself is left to :func:`pair_bound`, for
+    the agents whose command :func:`slack_proven` cannot clear without it.
     """
     agents = positions.shape[0]
     three = positions.shape[1] == 3
@@ -127,15 +138,57 @@ def pair_table(positions, velocities, dt, gamma, agent_margin, pair_brake, table
             table[k] = nx
             table[k + 1] = ny
             table[k + 2] = nz
-            table[k + 3] = distance - agent_margin        # h, until the second pass
-            table[k + 4] = s                              # s, until the second pass
+            table[k + 5] = distance - agent_margin
+            table[k + 6] = s
     for p in range(agents):
         for q in range(p + 1, agents):
             k = PAIR_WIDTH * (p * agents + q)
-            h = table[k + 3]
-            s = table[k + 4]
-            table[k + 3] = braking_barrier(h, s, pair_brake)
-            table[k + 4] = 0.5 * cbf_lower_bound(h, s, dt, pair_brake, gamma)
+            h = table[k + 5]
+            s = table[k + 6]
+            barrier = braking_barrier(h, s, pair_brake)
+            table[k + 3] = barrier
+            table[k + 7] = bound_margin(h, s, dt, gamma, barrier)
+            table[k + 8] = 0.0
+
+
+@kernel
+def pair_bound(table, k, dt, gamma, pair_brake):
+    """The bound of the pair in slot ``k``, as ``barrier_rows`` computes it (computed once)."""
+    if table[k + 8] == 0.0:
+        table[k + 4] = 0.5 * cbf_lower_bound(table[k + 5], table[k + 6], dt, pair_brake, gamma)
+        table[k + 8] = 1.0
+    return table[k + 4]
+
+
+@kernel
+def bound_margin(h, s, dt, gamma, barrier):
+    """``c`` of ``filter_qp.cbf_lower_bound(h, s, ...)`` (its operations: the same bits), or
+    ``nan`` where that takes its other branch (the rate ending non-negative)."""
+    target = (1.0 - gamma) * barrier
+    at_zero_rate = h + 0.5 * s * dt
+    if at_zero_rate < target:
+        return math.nan
+    return at_zero_rate - target
+
+
+@kernel
+def slack_proven(c, s, dt, brake, times, reach):
+    """Whether ``cbf_lower_bound(h, s, dt, brake, gamma)`` is certainly at most
+    ``-times * reach`` (a pair's row takes half the bound: ``times`` 2), from its ``c``
+    (:func:`bound_margin`) and without its square root and divisions.
+
+    A unit normal's row ``n . u >= b`` then holds for every command of L1 norm ``reach`` (and
+    for the command clipped). The bound is ``(lower - s) / dt`` with ``-lower`` the positive root
+    of ``w^2 + brake dt w = 2 brake c``, so ``-lower >= y`` exactly when
+    ``2 brake c >= y (y + brake dt)``; the tolerances (1e-8 relative) cover the rounding of
+    the bound's last operations and a normal's components off 1 by rounding. ``nan`` (either
+    branch or input): not proven.
+    """
+    need = times * reach * dt * (1.0 + 1e-8)
+    y = need - s + 1e-8 * (need + abs(s))
+    if y <= 0.0:
+        return c >= 0.0
+    return 2.0 * brake * c >= y * (y + brake * dt) * (1.0 + 1e-8)
 
 
 @kernel
@@ -145,7 +198,8 @@ def cbf_apply(i, data, tune, dt, positions, velocities, obstacle_distance, obsta
     it: ``(fx, fy, fz, infeasibility, lowest barrier)``.
 
     Called for agents 0, 1, ... in turn with one step's state (the pair
-    table is filled at agent 0; see the module docstring).
+    table is filled at agent 0; see the module docstring). A row's bound is
+    computed only where :func:`slack_proven` cannot show the row holds.
     """
     agents = positions.shape[0]
     three = positions.shape[1] == 3
@@ -157,8 +211,10 @@ def cbf_apply(i, data, tune, dt, positions, velocities, obstacle_distance, obsta
     norm = 0.0
     norm += ax * ax
     norm += ay * ay
+    reach = abs(ax) + abs(ay)
     if three:
         norm += az * az
+        reach += abs(az)
     norm = math.sqrt(norm)
     bound = data[BOUND]
     scale = bound / norm if norm > bound else 1.0
@@ -173,45 +229,49 @@ def cbf_apply(i, data, tune, dt, positions, velocities, obstacle_distance, obsta
         s = 0.0
         s += nx * vx
         s += ny * vy
-        value = 0.0
-        value += nx * ax
-        value += ny * ay
         if three:
-            nz = obstacle_direction[o, i, 2]
-            s += nz * vz
-            value += nz * az
+            s += obstacle_direction[o, i, 2] * vz
         h = (obstacle_distance[o, i] - obstacle_radius[o]) - tune[1]
         barrier = braking_barrier(h, s, brake)
         if barrier < lowest:
             lowest = barrier
-        b = cbf_lower_bound(h, s, dt, brake, gamma)
-        if value < b or value * scale < b:
-            meets = False
+        if meets and not slack_proven(bound_margin(h, s, dt, gamma, barrier), s, dt, brake, 1.0,
+                                      reach):
+            value = 0.0
+            value += nx * ax
+            value += ny * ay
+            if three:
+                value += obstacle_direction[o, i, 2] * az
+            b = cbf_lower_bound(h, s, dt, brake, gamma)
+            if value < b or value * scale < b:
+                meets = False
     table = scratch[scratch.shape[0] - PAIR_WIDTH * agents * agents:]
+    pair_brake = 2.0 * brake
     if i == 0:
-        pair_table(positions, velocities, dt, gamma, tune[2], 2.0 * brake, table)
+        pair_table(positions, velocities, dt, gamma, tune[2], pair_brake, table)
     if meets:
         for j in range(agents):
             if j == i:
                 continue
+            k = PAIR_WIDTH * (min(i, j) * agents + max(i, j))
+            barrier = table[k + 3]
+            if barrier < lowest:
+                lowest = barrier
+            if slack_proven(table[k + 7], table[k + 6], dt, pair_brake, 2.0, reach):
+                continue
             if i < j:            # the pair's row as the table holds it
-                k = PAIR_WIDTH * (i * agents + j)
                 value = 0.0
                 value += table[k] * ax
                 value += table[k + 1] * ay
                 if three:
                     value += table[k + 2] * az
             else:                # agent j's row, negated
-                k = PAIR_WIDTH * (j * agents + i)
                 value = 0.0
                 value += -table[k] * ax
                 value += -table[k + 1] * ay
                 if three:
                     value += -table[k + 2] * az
-            barrier = table[k + 3]
-            if barrier < lowest:
-                lowest = barrier
-            b = table[k + 4]
+            b = pair_bound(table, k, dt, gamma, pair_brake)
             if value < b or value * scale < b:
                 meets = False
         if meets:

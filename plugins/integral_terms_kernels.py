@@ -3,26 +3,10 @@
 
 from __future__ import annotations
 
-import math
-
 from formation.kernels import kernel
 from formation.kernels.npmath import nan_max, nan_min
 
-
-@kernel
-def _offset(i, positions, leader_position):
-    """``r_i - r_vl`` and its norm, in the numpy context's order of operations."""
-    r, rl = positions, leader_position
-    three = r.shape[1] == 3
-    ox = r[i, 0] - rl[0]
-    oy = r[i, 1] - rl[1]
-    oz = r[i, 2] - rl[2] if three else 0.0
-    s = 0.0
-    s += ox * ox
-    s += oy * oy
-    if three:
-        s += oz * oz
-    return ox, oy, oz, math.sqrt(s)
+from .terms_kernels import leader_offset
 
 
 @kernel
@@ -31,14 +15,14 @@ def ring_integral_advance(data, tune, state, dt, positions, leader_position):
     with ``e_i = |r_i - r_vl| - data[0]``, ``limit = tune[0]``."""
     limit = tune[0]
     for i in range(positions.shape[0]):
-        ox, oy, oz, dist = _offset(i, positions, leader_position)
+        ox, oy, oz, dist = leader_offset(i, positions, leader_position)
         state[i] = nan_min(nan_max(state[i] + (dist - data[0]) * dt, -limit), limit)
 
 
 @kernel
 def ring_integral_push(i, gain, data, tune, state, positions, leader_position):
     """:class:`LeaderRingIntegral`: ``-gain * (r_i - r_vl) / |r_i - r_vl| * state[i]``."""
-    ox, oy, oz, dist = _offset(i, positions, leader_position)
+    ox, oy, oz, dist = leader_offset(i, positions, leader_position)
     integral = state[i]
     return (-gain * (ox / dist * integral), -gain * (oy / dist * integral),
             -gain * (oz / dist * integral))

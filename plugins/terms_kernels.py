@@ -74,8 +74,9 @@ def consensus(i, gain, data, tune, velocities):
 
 
 @kernel
-def ring_spring(i, gain, data, tune, positions, leader_position):
-    """:class:`LeaderRingSpring`: ``-gain unit(r_i - r_l) (|r_i - r_l| - data[0])``."""
+def leader_offset(i, positions, leader_position):
+    """``r_i - r_l`` (three components, 0 for z in 2-D) and its norm, in the numpy context's
+    order of operations."""
     r, rl = positions, leader_position
     three = r.shape[1] == 3
     ox = r[i, 0] - rl[0]
@@ -86,7 +87,13 @@ def ring_spring(i, gain, data, tune, positions, leader_position):
     s += oy * oy
     if three:
         s += oz * oz
-    dist = math.sqrt(s)
+    return ox, oy, oz, math.sqrt(s)
+
+
+@kernel
+def ring_spring(i, gain, data, tune, positions, leader_position):
+    """:class:`LeaderRingSpring`: ``-gain unit(r_i - r_l) (|r_i - r_l| - data[0])``."""
+    ox, oy, oz, dist = leader_offset(i, positions, leader_position)
     stretch = dist - data[0]
     return (-gain * (ox / dist * stretch), -gain * (oy / dist * stretch),
             -gain * (oz / dist * stretch))

@@ -138,4 +138,22 @@ def test_the_pair_table_holds_barrier_rows_numbers():
                 k = fk.PAIR_WIDTH * (min(i, j) * agents + max(i, j))
                 sign = 1.0 if i < j else -1.0
                 assert np.array_equal(G[row], sign * table[k:k + dim])
-                assert b[row] == table[k + 4]
+                assert b[row] == fk.pair_bound(table, k, DT, 0.3, 1.2)
+
+
+def test_slack_is_proven_only_where_the_bound_clears_the_command():
+    """slack_proven against cbf_lower_bound itself: never wrong, and it clears most far rows."""
+    rng = np.random.default_rng(11)
+    proven = 0
+    for _ in range(20000):
+        h = rng.choice([1e-9, 0.01, 1.0, 30.0]) * rng.uniform(0.0, 1.0)
+        s = rng.normal(0.0, rng.choice([1e-6, 0.1, 3.0]))
+        brake, gamma, times = rng.uniform(0.1, 2.0), rng.uniform(0.01, 1.0), rng.choice([1.0, 2.0])
+        reach = rng.choice([0.0, 1e-3, 1.0, 10.0]) * rng.uniform(0.0, 1.0)
+        c = fk.bound_margin(h, s, DT, gamma, fk.braking_barrier(h, s, brake))
+        bound = fk.cbf_lower_bound(h, s, DT, brake, gamma)
+        if fk.slack_proven(c, s, DT, brake, times, reach):
+            proven += 1
+            assert bound / times <= -reach, (h, s, brake, gamma, times, reach)
+    assert proven > 5000
+    assert not fk.slack_proven(math.nan, 0.0, DT, 1.0, 1.0, 0.0)
