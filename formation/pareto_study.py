@@ -28,8 +28,8 @@ def check_no_tie_break(spec) -> None:
 
     if spec.robust is not None and spec.robust.tie_break is not None:
         raise RobustError("--tie-break: only for optimize and compare (a front ranks designs "
-                          "by dominance over its objectives' statistics); remove it (or the "
-                          "scenario's objective.robust.tie_break)")
+                          "by dominance over its objectives' statistics); remove it, or pass "
+                          "--tie-break none to override the scenario's objective.robust.tie_break")
 
 
 def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds: int = 1,

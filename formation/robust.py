@@ -146,8 +146,10 @@ class RobustSpec:
         return out
 
 
-#: Largest move of a robust objective by its tie-break statistic (in the metric's unit):
-#: far below one step of a settling time, so it never reverses a difference of worst cases
+#: Largest move of a robust objective by its tie-break statistic (in the metric's unit, an
+#: absolute weight: far below one step of a settling time). A worst case only moves down, so
+#: no difference of worst cases above it is reversed; other statistics move either way, so
+#: differences above twice it are not
 TIE_WEIGHT = 1e-6
 
 

@@ -90,7 +90,7 @@ def robust_objective(scenario, statistic=None, draws=None, seed=None, max_failur
         given = [name for name, value in (("--draws", draws), ("--draw-seed", seed),
                                           ("--max-failure-rate", max_failure_rate),
                                           ("--tie-break", tie_break))
-                 if value is not None]
+                 if value is not None and not (name == "--tie-break" and value == "none")]
         if given:
             raise RobustError(f"{given[0]}: only with --robust STAT (or objective.robust in the "
                               f"scenario)")
@@ -107,9 +107,9 @@ def robust_objective(scenario, statistic=None, draws=None, seed=None, max_failur
             parse_tie_break(tie_break, robust.statistic)
         robust = dataclasses.replace(robust, tie_break=tie)
     if robust.tie_break is not None and robust.tie_break == robust.statistic:
-        raise RobustError(f"--robust {robust.statistic.label}: the scenario's "
-                          f"objective.robust.tie_break is the same statistic; choose another "
-                          f"or --tie-break none")
+        raise RobustError(f"--tie-break: {robust.tie_break.label} is the robust statistic "
+                          f"itself (--robust {robust.statistic.label}, or the scenario's "
+                          f"objective.robust); choose another statistic or --tie-break none")
     return dataclasses.replace(spec, robust=robust)
 
 

@@ -326,10 +326,14 @@ def _plain_number(value):
 
 
 def apply_draw(tree: dict, draw: dict[str, Any]) -> dict:
-    """A copy of the plain scenario ``tree`` with ``draw`` written in (no uncertainty section)."""
+    """A copy of the plain scenario ``tree`` with ``draw`` written in: one fixed condition, so
+    without the uncertainty section and without ``objective.robust`` (which needs it)."""
     from .overrides import apply_overrides
 
     out = copy.deepcopy({k: v for k, v in tree.items() if k != "uncertainty"})
+    objective = out.get("objective")
+    if isinstance(objective, dict):
+        objective.pop("robust", None)
     apply_overrides(out, draw)
     return out
 

@@ -146,8 +146,9 @@ def test_slack_is_proven_only_where_the_bound_clears_the_command():
     rng = np.random.default_rng(11)
     proven = 0
     for _ in range(20000):
-        h = rng.choice([1e-9, 0.01, 1.0, 30.0]) * rng.uniform(0.0, 1.0)
-        s = rng.normal(0.0, rng.choice([1e-6, 0.1, 3.0]))
+        # inside a margin too (h < 0), and rows exactly at rest or on the margin
+        h = rng.choice([1e-9, 0.01, 1.0, 30.0]) * rng.uniform(-0.2, 1.0) * (rng.random() > 0.05)
+        s = rng.normal(0.0, rng.choice([1e-6, 0.1, 3.0])) * (rng.random() > 0.05)
         brake, gamma, times = rng.uniform(0.1, 2.0), rng.uniform(0.01, 1.0), rng.choice([1.0, 2.0])
         reach = rng.choice([0.0, 1e-3, 1.0, 10.0]) * rng.uniform(0.0, 1.0)
         c = fk.bound_margin(h, s, DT, gamma, fk.braking_barrier(h, s, brake))

@@ -18,8 +18,8 @@ FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
 GA = [91.9202, 1.5019, 82.4238, 14.4036, 34.2422, 409.6430]
 
 
-def robust_problem(race=True, draws=8, tie_break="mean", seed=4):
-    scenario = formation.load_scenario("paper")
+def robust_problem(race=True, draws=8, tie_break="mean", seed=4, failure="penalty"):
+    scenario = formation.load_scenario("paper", overrides={"objective.failure": failure})
     spec = dataclasses.replace(scenario.objective, robust=RobustSpec(
         parse_statistic("worst"), draws=draws, seed=seed, race=race,
         tie_break=None if tie_break is None else parse_statistic(tie_break)))
@@ -38,8 +38,9 @@ def test_tie_break_orders_equal_worst_cases_and_never_reverses_a_step():
     assert 33.0 - TIE_WEIGHT <= tie_broken(np.array([33.0]), np.array([-1e9]))[0] < 33.0
 
 
-def test_tie_broken_objective_is_the_worst_moved_by_the_mean():
-    problem = robust_problem(race=False)
+@pytest.mark.parametrize("failure", ["penalty", "constraint"])
+def test_tie_broken_objective_is_the_worst_moved_by_the_mean(failure):
+    problem = robust_problem(race=False, failure=failure)
     evaluation = problem.evaluate(np.array([FMINCON, GA]))
     for row, design in enumerate((FMINCON, GA)):
         result = evaluate(problem.scenario, design, draws=8, seed=4)
@@ -86,7 +87,7 @@ def test_tie_break_options_are_checked_at_the_boundary(tmp_path):
     clash.write_text(json.dumps(tree))
     cases = [
         (("optimize", str(clash), "--robust", "mean"),
-         "objective.robust.tie_break is the same statistic"),
+         "--tie-break: mean is the robust statistic itself"),
         (("optimize", "paper", "--tie-break", "mean"), "--tie-break: only with --robust"),
         (("optimize", "paper", "--robust", "worst", "--tie-break", "worst"),
          "--tie-break: expected a statistic other than the objective's (worst)"),
@@ -124,3 +125,33 @@ def test_pareto_refuses_a_tie_break():
                        "--budget", "10", "--robust", "worst", "--tie-break", "mean")
     assert code == 2 and err.count("\n") == 1
     assert "--tie-break: only for optimize and compare" in err
+
+
+def test_a_scenario_section_with_a_tie_break_runs_as_the_options_do(tmp_path):
+    tree = formation.load_scenario("paper").tree
+    tree.setdefault("objective", {})["robust"] = {"statistic": "worst", "draws": 4,
+                                                  "tie_break": "mean"}
+    path = tmp_path / "robust.yaml"
+    path.write_text(json.dumps(tree))
+    common = ("--method", "random-search", "--option", "batch=5", "--budget", "10", "--json")
+    code, out, err = run("optimize", str(path), *common)
+    assert code == 0, err
+    from_section = json.loads(out)
+    code, out, _ = run("optimize", "paper", *common, "--robust", "worst", "--draws", "4",
+                       "--tie-break", "mean")
+    assert code == 0
+    from_options = json.loads(out)
+    assert from_section["robust"]["tie_break"] == "mean"
+    assert from_section["best_objective"] == from_options["best_objective"]
+    assert from_section["best_design"] == from_options["best_design"]
+    code, out, _ = run("optimize", str(path), *common, "--tie-break", "none")
+    assert code == 0 and "tie_break" not in json.loads(out)["robust"]
+
+
+def test_tie_break_none_without_robust_changes_nothing():
+    common = ("optimize", "paper", "--method", "random-search", "--option", "batch=5",
+              "--budget", "5", "--json")
+    code, out, _ = run(*common, "--tie-break", "none")
+    assert code == 0
+    code, plain, _ = run(*common)
+    assert json.loads(out)["best_objective"] == json.loads(plain)["best_objective"]

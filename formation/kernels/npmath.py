@@ -145,7 +145,8 @@ def pairwise_sum(a, start, n, sum_workspace):
     if n <= 128:
         return block_sum(a, start, n)
     stack, left = sum_workspace
-    return pairwise_sum_run(a, start, n, stack, left)
+    # "+ 0" drops a literal type, so the out-of-line run compiles once, not per literal
+    return pairwise_sum_run(a, start + 0, n + 0, stack, left)
 
 
 @compiled(INLINE)
