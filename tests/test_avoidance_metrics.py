@@ -19,6 +19,7 @@ from formation.backends import CompiledBackend, choose
 from formation.plugins.metrics import AvoidanceAgentDistance
 from formation.testing import make_run
 from formation.testing.contexts import circle, context
+from outcomes import assert_identical
 
 needs_numba = pytest.mark.skipif(not fast.available(), reason="numba is not installed")
 
@@ -150,16 +151,6 @@ def test_the_papers_closest_pair_is_the_initial_square_and_the_window_sees_more(
 def both(scenario, designs):
     params = scenario.candidate_params(designs)
     return (engine.run(scenario.model, params), CompiledBackend().run(scenario.model, params))
-
-
-def assert_identical(a, b):
-    assert np.array_equal(a.steps, b.steps)
-    assert a.failure == b.failure
-    assert np.array_equal(a.settled, b.settled)
-    assert a.metrics.keys() == b.metrics.keys()
-    for name in a.metrics:
-        assert np.array_equal(a.metrics[name], b.metrics[name], equal_nan=True), name
-    assert np.array_equal(a.partial, b.partial, equal_nan=True)
 
 
 def random_designs(scenario, n, seed):

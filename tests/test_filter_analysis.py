@@ -34,13 +34,20 @@ def command_jacobian(scenario, loop, x0, params=None, filtered=True):
     return ((flat[:2 * n] - flat[2 * n:]) / (2.0 * STEP)).T, changed
 
 
-def test_the_filtered_loop_has_the_jacobian_of_the_analysis_where_no_barrier_is_active():
+def settled_paper_safe():
+    """paper-safe, fmincon's cruise analysis, its closed loop and the settled state (2 A D,)."""
     safe = formation.load_scenario("paper-safe")
     analysis = analyse(safe, FMINCON, mode="cruise", settling=False, margins=False, check=False)
     loop = ClosedLoop(safe, FMINCON, analysis.point)
     n = loop.agents * loop.dim
     x0 = np.concatenate([np.asarray(analysis.equilibrium.offsets, dtype=float).reshape(n),
                          np.zeros(n)])
+    return safe, analysis, loop, x0
+
+
+def test_the_filtered_loop_has_the_jacobian_of_the_analysis_where_no_barrier_is_active():
+    safe, analysis, loop, x0 = settled_paper_safe()
+    n = loop.agents * loop.dim
     with_filter, changed = command_jacobian(safe, loop, x0)
     without, _ = command_jacobian(safe, loop, x0, filtered=False)
     assert not changed                                     # no barrier is active round the point
@@ -59,12 +66,8 @@ def test_an_active_barrier_does_change_the_jacobian():
     """The check above can fail: with margins the settled formation does not keep (its agents
     are 3.09 m apart), the filter acts at the same point and the filtered loop's Jacobian is
     no longer the analysis's."""
-    safe = formation.load_scenario("paper-safe")
-    analysis = analyse(safe, FMINCON, mode="cruise", settling=False, margins=False, check=False)
-    loop = ClosedLoop(safe, FMINCON, analysis.point)
+    safe, analysis, loop, x0 = settled_paper_safe()
     n = loop.agents * loop.dim
-    x0 = np.concatenate([np.asarray(analysis.equilibrium.offsets, dtype=float).reshape(n),
-                         np.zeros(n)])
     spacing = np.min([np.linalg.norm(a - b) for k, a in enumerate(x0[:n].reshape(-1, 2))
                       for b in x0[:n].reshape(-1, 2)[k + 1:]])
     assert 3.0 < spacing < 3.2

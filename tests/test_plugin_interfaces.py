@@ -30,6 +30,7 @@ from formation.plugins.obstacles import Circle, MovingCircle
 from formation.testing import make_context
 
 from cli_runner import run as run_cli
+from outcomes import assert_identical
 
 needs_numba = pytest.mark.skipif(not fast.available(), reason="numba is not installed")
 
@@ -67,17 +68,6 @@ def designs_of(scenario, extra_columns, seed=0, random=8):
     head[:, len(head[0]) - len(extra_columns):] = extra_columns
     lower, upper = scenario.design.lower, scenario.design.upper
     return np.vstack([head, lower + (upper - lower) * rng.random((random, len(lower)))])
-
-
-def assert_identical(a, b):
-    """Two outcomes agree bit for bit: steps, failures, settled, every metric, partial."""
-    assert np.array_equal(a.steps, b.steps)
-    assert a.failure == b.failure
-    assert np.array_equal(a.settled, b.settled)
-    assert a.metrics.keys() == b.metrics.keys()
-    for name in a.metrics:
-        assert np.array_equal(a.metrics[name], b.metrics[name], equal_nan=True), name
-    assert np.array_equal(a.partial, b.partial, equal_nan=True)
 
 
 def outcome(scenario, designs, backend):

@@ -192,7 +192,7 @@ def whole_power(values: np.ndarray, exponent: int) -> np.ndarray:
     last bit for a few percent of arguments).
     """
     exponent = int(exponent)
-    if not 0 <= exponent <= WHOLE_POWER_MAX:
+    if not is_whole_power(exponent):
         raise ValueError(f"whole_power takes exponents 0 to {WHOLE_POWER_MAX}, got {exponent}")
     result = np.ones_like(values, dtype=float)
     square = np.asarray(values, dtype=float)

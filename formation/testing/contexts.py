@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..interfaces import Obstacle, StepContext
+from ..kernels.shapes import circle_measure
 from ..params import REQUIRED, Param
 from .arrays import copy
 from .config import AGENTS, BATCH, CTX_CACHED, CTX_FIELDS, CTX_LATE, DT, RUN_STEPS
@@ -164,14 +165,7 @@ class TestCircle(Obstacle):
         self._center = np.asarray(self.center[:2], dtype=np.float64)
 
     def measure(self, positions, t, params):
-        offset = positions[..., :2] - self._center
-        distance = np.sqrt(np.sum(offset**2, axis=-1))
-        direction = np.divide(offset, distance[..., None], out=np.zeros_like(offset),
-                              where=distance[..., None] > 0.0)
-        if positions.shape[-1] > 2:
-            pad = np.zeros(positions.shape[:-1] + (positions.shape[-1] - 2,))
-            direction = np.concatenate([direction, pad], axis=-1)
-        return distance, direction
+        return circle_measure(positions, self._center)
 
 
 def circle(center, radius):

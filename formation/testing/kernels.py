@@ -643,25 +643,16 @@ class _KernelChecker:
 
     def check_stateful_terms(self):
         """Both sides over sequences of control steps, the state kept (zero at the start)."""
-        for seed in self.seeds:
-            for dim, obstacles in self.contexts(seed):
-                layout = Layout(AGENTS, dim, obstacles, DT)
-                packed = self.pack(layout)
-                if packed is None:
-                    continue
-                work = _Workspaces(layout)
-                for number, (variant, steps) in enumerate(self.sequences(seed, dim, obstacles,
-                                                                         "control")):
-                    rng = self.rng(seed, dim, obstacles, number, 11)
-                    params = self.tunables(rng, per_candidate=True)
-                    state = self.component.init_state(BATCH)
-                    owns = [_Own(packed) for _ in range(BATCH)]
-                    for k, ctx in enumerate(steps):
-                        expected = self.component.acceleration(ctx, params, state, DT)
-                        got = self.term_step(packed, work, ctx, params, owns)
-                        self.compare("prepare+accelerate", got, expected, "acceleration()",
-                                     ("candidate", "agent", "axis"),
-                                     f" ({variant}, step {k} of {len(steps)}, state kept)")
+        for packed, work, variant, steps, rng in self.sequence_runs("control", 11):
+            params = self.tunables(rng, per_candidate=True)
+            state = self.component.init_state(BATCH)
+            owns = [_Own(packed) for _ in range(BATCH)]
+            for k, ctx in enumerate(steps):
+                expected = self.component.acceleration(ctx, params, state, DT)
+                got = self.term_step(packed, work, ctx, params, owns)
+                self.compare("prepare+accelerate", got, expected, "acceleration()",
+                             ("candidate", "agent", "axis"),
+                             f" ({variant}, step {k} of {len(steps)}, state kept)")
 
     # -- dynamics ---------------------------------------------------------------------------
     def check_dynamics(self):
@@ -857,37 +848,29 @@ class _KernelChecker:
     # -- schedules ----------------------------------------------------------------------------
     def check_schedules(self):
         spec = self.spec
-        for seed in self.seeds:
-            for dim, obstacles in self.contexts(seed):
-                layout = Layout(AGENTS, dim, obstacles, DT)
-                packed = self.pack(layout)
-                if packed is None:
-                    continue
-                work = _Workspaces(layout)
-                for number, (variant, steps) in enumerate(self.sequences(seed, dim, obstacles,
-                                                                         "schedule")):
-                    rng = self.rng(seed, dim, obstacles, number, 7)
-                    params = self.tunables(rng, per_candidate=True)
-                    state = self.component.init_state(BATCH)
-                    owns = [_Own(packed) for _ in range(BATCH)]
-                    for k, ctx in enumerate(steps):
-                        expected = np.asarray(self.component.select(ctx, params, state))
-                        got = np.zeros(BATCH, dtype=np.int64)
-                        for b in range(BATCH):
-                            mode = self.call("select", packed.data, self.tune(params, b),
-                                             *_reads(spec.reads, ctx, b, owns[b], work, DT),
-                                             writes=owns[b].arrays)
-                            got[b] = int(mode)
-                        self.compare("select", got, expected, "select()", ("candidate",),
-                                     f" ({variant}, step {k} of {len(steps)}, state kept)")
+        for packed, work, variant, steps, rng in self.sequence_runs("schedule", 7):
+            params = self.tunables(rng, per_candidate=True)
+            state = self.component.init_state(BATCH)
+            owns = [_Own(packed) for _ in range(BATCH)]
+            for k, ctx in enumerate(steps):
+                expected = np.asarray(self.component.select(ctx, params, state))
+                got = np.zeros(BATCH, dtype=np.int64)
+                for b in range(BATCH):
+                    mode = self.call("select", packed.data, self.tune(params, b),
+                                     *_reads(spec.reads, ctx, b, owns[b], work, DT),
+                                     writes=owns[b].arrays)
+                    got[b] = int(mode)
+                self.compare("select", got, expected, "select()", ("candidate",),
+                             f" ({variant}, step {k} of {len(steps)}, state kept)")
 
     def sequences(self, seed, dim, obstacles, stage):
         """(variant, contexts): a synthetic run, and independent random steps."""
         return _sequences(seed, dim, obstacles, stage)
 
-    # -- metrics ---------------------------------------------------------------------------
-    def check_metrics(self):
-        spec = self.spec
+    def sequence_runs(self, stage, salt):
+        """``(packed, work, variant, steps, rng)`` for every seed, context shape and sequence of
+        ``stage`` (shapes the component does not pack are skipped); ``salt`` keeps each
+        check's random numbers its own."""
         for seed in self.seeds:
             for dim, obstacles in self.contexts(seed):
                 layout = Layout(AGENTS, dim, obstacles, DT)
@@ -896,12 +879,17 @@ class _KernelChecker:
                     continue
                 work = _Workspaces(layout)
                 for number, (variant, steps) in enumerate(self.sequences(seed, dim, obstacles,
-                                                                         "observe")):
-                    rng = self.rng(seed, dim, obstacles, number, 10)
-                    if set(spec.reads) & set(_FILTER):
-                        for ctx in steps:
-                            add_filter_record(ctx, rng)
-                    self.metric_run(packed, work, variant, steps, rng)
+                                                                         stage)):
+                    yield packed, work, variant, steps, self.rng(seed, dim, obstacles, number, salt)
+
+    # -- metrics ---------------------------------------------------------------------------
+    def check_metrics(self):
+        spec = self.spec
+        for packed, work, variant, steps, rng in self.sequence_runs("observe", 10):
+            if set(spec.reads) & set(_FILTER):
+                for ctx in steps:
+                    add_filter_record(ctx, rng)
+            self.metric_run(packed, work, variant, steps, rng)
 
     def metric_run(self, packed, work, variant, steps, rng):
         """Both sides over ``steps``; after each update, the readings compared (earliest first)."""
