@@ -11,18 +11,12 @@ import numpy as np
 from ..kernels.jit import DRIVER, INLINE, ONE_RUN, STEP, cgutils, compiled, intrinsic
 from ..kernels.jit import njit, types
 
-__all__ = ["DRIVER_CACHED", "INLINE", "ONE_RUN", "STEP", "compiled", "PHASE", "SMALL_PHASE",
-           "ONE_RUN_INLINE", "fetch_add", "advance", "advance_rows", "power_workspace", "njit"]
+__all__ = ["DRIVER_CACHED", "INLINE", "ONE_RUN", "STEP", "compiled",
+           "ONE_RUN_INLINE", "fetch_add", "zeros", "zeros_bool", "zeros_int", "advance", "advance_rows", "power_workspace", "njit"]
 
-#: a phase of a step (context, control, propagation, observation): compiled on its own,
-#: with every kernel it calls inlined (numba's inlining pass grows faster than linearly
-#: with the size of the function it inlines into)
-PHASE = {**STEP, "inline": "never"}
 #: one candidate's run (allocates its buffers), inlined into the drivers: numba optimises
 #: each function again with everything it calls linked in, so a level less is a pass less
 ONE_RUN_INLINE = {**ONE_RUN, "inline": "always"}
-#: a phase of a few kernel calls: inlined into the step loop
-SMALL_PHASE = {**STEP, "inline": "always"}
 #: the driver (and everything it calls) goes to numba's disk cache; it releases the GIL, so
 #: that threads run it at once (one compiled driver serves one thread or many)
 DRIVER_CACHED = {**DRIVER, "cache": True}
@@ -67,13 +61,34 @@ def advance_rows(record):
             record[0, j, i] = record[1, j, i]
 
 
+#: the buffers of one candidate's run all come from these three (numba compiles an
+#: implementation of ``np.zeros`` for each shape type and dtype it meets, about 0.2 s each;
+#: ``n + 0`` drops a literal size's own type); the loop reshapes them
+@compiled(ONE_RUN_INLINE)
+def zeros(n):
+    """``np.zeros(n)`` (float64)."""
+    return np.zeros(n + 0)
+
+
+@compiled(ONE_RUN_INLINE)
+def zeros_bool(n):
+    """``np.zeros(n, dtype=np.bool_)``."""
+    return np.zeros(n + 0, dtype=np.bool_)
+
+
+@compiled(ONE_RUN_INLINE)
+def zeros_int(n):
+    """``np.zeros(n, dtype=np.int64)``."""
+    return np.zeros(n + 0, dtype=np.int64)
+
+
 @compiled(ONE_RUN)
 def power_workspace(loop, n):
     """``(loop, work, call)`` for :func:`formation.kernels.npmath.array_power` of up to ``n``
     values: bases [0, n), the exponent [n], results [n + 1, 2 n + 1); the call's
     (args[3], dimensions[1], steps[3]) as numpy's ufunc loop takes them."""
-    work = np.zeros(2 * n + 1)
-    call = np.zeros(7, dtype=np.int64)
+    work = zeros(2 * n + 1)
+    call = zeros_int(7)
     call[0] = work.ctypes.data
     call[4] = 8
     call[5] = 0                            # a scalar exponent, as ``array ** power``

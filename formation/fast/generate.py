@@ -27,6 +27,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from .compose import Slot
+from .splice import Phase, splice_calls
 
 #: slots of the scalar arrays passed to every generated loop
 F_DT, F_CAP = 0, 1
@@ -81,26 +82,18 @@ def _imports(slots: list[Slot]) -> tuple[list[str], dict]:
     return lines, local
 
 
-#: what every phase receives of the slots: their numbers, this candidate's tunables, state
-#: and scratch, each concatenated over the slots, and the offsets of slot k's part in
-#: ``offs[:, k:k + 2]`` (rows: data, tunables, state, scratch). Four flat arrays keep the
-#: compiled code small (tuples of many arrays are slow to compile) and calls under
-#: CPython's 30 arguments (beyond, a call passes ``*args``, which numba cannot inline).
+#: what the step loop receives of the slots: their numbers, this candidate's tunables,
+#: state and scratch, each concatenated over the slots, and the offsets of slot k's part in
+#: ``offs[:, k:k + 2]`` (rows: data, tunables, state, scratch). Four flat arrays keep calls
+#: under CPython's 30 arguments (beyond, a call passes ``*args``, which numba cannot inline).
 _SLOT_ARGS = ", data, tune, state_all, scratch_all, offs"
+_ROWS = (("D", "data"), ("T", "tune"), ("S", "state_all"), ("W", "scratch_all"))
 
 
-def _params(used) -> str:
-    return _SLOT_ARGS
-
-
-def _unpack(used) -> list[str]:
-    """A phase's first lines: its slots' views of the four arrays, by name."""
-    lines = []
-    for k in used:
-        for row, (name, whole) in enumerate((("D", "data"), ("T", "tune"), ("S", "state_all"),
-                                             ("W", "scratch_all"))):
-            lines.append(f"    {name}{k} = {whole}[offs[{row}, {k}]:offs[{row}, {k + 1}]]")
-    return lines
+def _slices(used) -> list[str]:
+    """Slot ``k``'s views of the four arrays, by name (``D{k}``, ``T{k}``, ``S{k}``, ``W{k}``)."""
+    return [f"    {name}{k} = {whole}[offs[{row}, {k}]:offs[{row}, {k + 1}]]"
+            for k in used for row, (name, whole) in enumerate(_ROWS)]
 
 
 _VIEW = re.compile(r"^    ([DTSW]\d+) = \w+\[offs\[")
@@ -119,27 +112,16 @@ def _drop_unused_views(text: str) -> str:
     return "".join(kept)
 
 
-def _pass(phase) -> str:
-    return _SLOT_ARGS
-
-
 def _used(slots, *roles) -> list[int]:
     return [k for k, s in enumerate(slots) if s.role in roles]
-
-
-#: the slots each phase of the loop uses
-PHASES = {"context": ("leader", "obstacle"), "select": ("schedule",),
-          "control": ("term", "filter", "limits"), "propagate": ("dynamics", "limits"),
-          "observe": ("check", "settling", "metric")}
 
 
 def _context(slots, local, dim) -> list[str]:
     leader = next(k for k, s in enumerate(slots) if s.role == "leader")
     z = "r[i, 2]" if dim == 3 else "0.0"
     zl = "rl[2]" if dim == 3 else "0.0"
-    out = ["@compiled(PHASE)",
-           f"def _context(t, r, rl, vl, od, odir, radii, passed, pw, sw{_params(0)}):",
-           *_unpack(_used(slots, *PHASES["context"])),
+    out = ["@phase",
+           "def _context(t, r, rl, vl, od, odir, radii, passed, pw, sw):",
            "    n_agents = r.shape[0]",
            f"    {local[leader, 'state']}(D{leader}, t, rl, vl)",
            "    lod = np.inf", "    allp = True", "    clearance = np.inf"]
@@ -184,14 +166,13 @@ def _control(slots, local, dim) -> list[str]:
     terms = [k for k, s in enumerate(slots) if s.role == "term"]
     limits = next(k for k, s in enumerate(slots) if s.role == "limits")
     schedule = next(k for k, s in enumerate(slots) if s.role == "schedule")
-    out = ["@compiled(SMALL_PHASE)",
-           f"def _select(t, dt, r, v, rl, vl, od, odir, radii, lod, lp, pw, sw{_params(0)}):",
-           *_unpack(_used(slots, *PHASES["select"])),
+    out = ["@phase",
+           "def _select(t, dt, r, v, rl, vl, od, odir, radii, lod, lp, pw, sw):",
            f"    return {local[schedule, 'select']}(D{schedule}, T{schedule}"
            f"{_reads(slots[schedule], schedule, slots[schedule].kernels.reads, names)})", "",
-           "@compiled(PHASE)",
+           "@phase",
            f"def _control(mode, t, dt, r, v, rl, vl, od, odir, radii, lod, lp, G, acc, sat, pw, "
-           f"sw{_flt(slots)}{_params(0)}):", *_unpack(_used(slots, *PHASES["control"]))]
+           f"sw{_flt(slots)}):"]
     for k in terms:
         if (k, "prepare") in local:
             reads = _reads(slots[k], k, slots[k].kernels.prepare_reads, names)
@@ -266,19 +247,17 @@ def _change_lines(local, limits, dim) -> list[str]:
 def _propagate(slots, local) -> list[str]:
     dyn = next(k for k, s in enumerate(slots) if s.role == "dynamics")
     limits = next(k for k, s in enumerate(slots) if s.role == "limits")
-    return ["@compiled(SMALL_PHASE)",
-            f"def _propagate(dt, r, v, a, rn, vn{_params(0)}):",
-            *_unpack(_used(slots, *PHASES["propagate"])),
+    return ["@phase",
+            "def _propagate(dt, r, v, a, rn, vn):",
             f"    {local[dyn, 'step']}(D{dyn}, T{dyn}, S{dyn}, dt, r, v, a, rn, vn)",
             f"    {local[limits, 'limit_speed']}(D{limits}, T{limits}, vn)", ""]
 
 
 def _observe(slots, local) -> list[str]:
     names = _Names.OBSERVE
-    out = ["@compiled(PHASE)",
+    out = ["@phase",
            f"def _observe(t, dt, mode, lp, lod, closest, clearance, r, v, rl, vl, a, sat0, od, "
-           f"odir, radii, pw, sw, fpar, ipar{_flt(slots).replace('flt', 'flt0')}{_params(0)}):",
-           *_unpack(_used(slots, *PHASES["observe"])),
+           f"odir, radii, pw, sw, fpar, ipar{_flt(slots).replace('flt', 'flt0')}):",
            "    reason = -1"]
     checks = [k for k, s in enumerate(slots) if s.role == "check"]
     for c, k in enumerate(checks):
@@ -308,26 +287,27 @@ def _run(gains_b, fpar, ipar, state, sat, leader, od, odir, radii, passed, pw, s
     ``state`` (6, A, D): positions, velocities, commands at step k, then at
     k+1; ``sat`` (2, A) and ``leader`` (4, D) likewise.
     """
+{views}
     r, v, a, r_nxt, v_nxt = state[0], state[1], state[2], state[3], state[4]
     rl, vl, rl_nxt, vl_nxt = leader[0], leader[1], leader[2], leader[3]
     dt = fpar[{F_DT}]
     t = 0 * dt
-    lod, lp, closest, clearance = _context(t, r, rl, vl, od, odir, radii, passed, pw, sw{context})
+    lod, lp, closest, clearance = _context(t, r, rl, vl, od, odir, radii, passed, pw, sw)
     for step in range(ipar[{I_STEPS}]):
 '''
 
 #: paper order, step k: propagate k -> k+1 with u_k; choose the mode and u_{k+1} at k+1;
 #: observe k; k+1 becomes k
-_RUN_PAPER = '''        _propagate(dt, r, v, a, r_nxt, v_nxt{propagate})
+_RUN_PAPER = '''        _propagate(dt, r, v, a, r_nxt, v_nxt)
         t_nxt = (step + 1) * dt
         lod_nxt, lp_nxt, closest_nxt, clearance_nxt = _context(
-            t_nxt, r_nxt, rl_nxt, vl_nxt, od, odir, radii, passed, pw, sw{context})
+            t_nxt, r_nxt, rl_nxt, vl_nxt, od, odir, radii, passed, pw, sw)
         mode = _select(t_nxt, dt, r_nxt, v_nxt, rl_nxt, vl_nxt, od, odir, radii, lod_nxt,
-                       lp_nxt, pw, sw{select})
+                       lp_nxt, pw, sw)
         _control(mode, t_nxt, dt, r_nxt, v_nxt, rl_nxt, vl_nxt, od, odir, radii, lod_nxt,
-                 lp_nxt, gains_b, state[5], sat[1], pw, sw{flt1}{control})
+                 lp_nxt, gains_b, state[5], sat[1], pw, sw{flt1})
         reason, stop = _observe(t, dt, mode, lp, lod, closest, clearance, r, v, rl, vl, a,
-                                sat[0], od, odir, radii, pw, sw, fpar, ipar{flt0}{observe})
+                                sat[0], od, odir, radii, pw, sw, fpar, ipar{flt0})
         if stop:
             return step + 1, reason
         _advance(state, sat, leader, True){advance_flt}
@@ -339,16 +319,16 @@ _RUN_PAPER = '''        _propagate(dt, r, v, a, r_nxt, v_nxt{propagate})
 #: standard order, step k: (unless k = 0) propagate k-1 -> k with u_{k-1}; choose the mode
 #: and u_k at k; observe k
 _RUN_STANDARD = '''        if step > 0:
-            _propagate(dt, r, v, a, r_nxt, v_nxt{propagate})
+            _propagate(dt, r, v, a, r_nxt, v_nxt)
             t = step * dt
             _advance(state, sat, leader, False)
             lod, lp, closest, clearance = _context(t, r, rl, vl, od, odir, radii, passed, pw,
-                                                   sw{context})
-        mode = _select(t, dt, r, v, rl, vl, od, odir, radii, lod, lp, pw, sw{select})
+                                                   sw)
+        mode = _select(t, dt, r, v, rl, vl, od, odir, radii, lod, lp, pw, sw)
         _control(mode, t, dt, r, v, rl, vl, od, odir, radii, lod, lp, gains_b, state[2],
-                 sat[0], pw, sw{flt0}{control})
+                 sat[0], pw, sw{flt0})
         reason, stop = _observe(t, dt, mode, lp, lod, closest, clearance, r, v, rl, vl, a,
-                                sat[0], od, odir, radii, pw, sw, fpar, ipar{flt0}{observe})
+                                sat[0], od, odir, radii, pw, sw, fpar, ipar{flt0})
         if stop:
             return step + 1, reason
     return ipar[{I_STEPS}], -1
@@ -363,31 +343,32 @@ def _simulate_one(slots, local, dim) -> list[str]:
            "    n_agents = positions.shape[1]",
            f"    n_obs = {sum(s.role == 'obstacle' for s in slots)}",
            "    tune = tunes[b]",
-           f"    state_all = np.zeros(offs[2, {n}])",
-           f"    scratch_all = np.zeros(offs[3, {n}])",
-           *_unpack(range(n))]
+           f"    state_all = _zeros(offs[2, {n}])",
+           f"    scratch_all = _zeros(offs[3, {n}])",
+           *_slices(range(n))]
     for k, slot in enumerate(slots):
         if (k, "start") in local:
             out.append(f"    {local[k, 'start']}(D{k}, T{k}, S{k})")
-    out += ["    state = np.zeros((6, n_agents, positions.shape[2]))",
+    out += ["    dim = positions.shape[2]",
+            "    state = _zeros(6 * n_agents * dim).reshape((6, n_agents, dim))",
             "    for i in range(n_agents):",
             "        for d in range(positions.shape[2]):",
             "            state[0, i, d] = positions[b, i, d]",
             "            state[1, i, d] = velocities[b, i, d]",
-            "    sat = np.zeros((2, n_agents), dtype=np.bool_)",
-            "    leader = np.empty((4, positions.shape[2]))",
-            "    od = np.empty((n_obs, n_agents))",
-            "    odir = np.empty((n_obs, n_agents, positions.shape[2]))",
-            "    passed = np.zeros(n_obs, dtype=np.bool_)",
-            "    radii = np.empty(n_obs)"]
+            "    sat = _zeros_bool(2 * n_agents).reshape((2, n_agents))",
+            "    leader = _zeros(4 * dim).reshape((4, dim))",
+            "    od = _zeros(n_obs * n_agents).reshape((n_obs, n_agents))",
+            "    odir = _zeros(n_obs * n_agents * dim).reshape((n_obs, n_agents, dim))",
+            "    passed = _zeros_bool(n_obs)",
+            "    radii = _zeros(n_obs)"]
     if _flt(slots):     # the filter's record: active, change, infeasibility, barrier (row 3)
-        out += ["    flt = np.zeros((2, 4, n_agents))", "    flt[0, 3, 0] = np.nan",
+        out += ["    flt = _zeros(8 * n_agents).reshape((2, 4, n_agents))", "    flt[0, 3, 0] = np.nan",
                 "    flt[1, 3, 0] = np.nan"]
     obstacles = [k for k, s in enumerate(slots) if s.role == "obstacle"]
     for o, k in enumerate(obstacles):
         out.append(f"    radii[{o}] = {local[k, 'radius']}(D{k}, T{k})")
     out += [f"    pw = _power_workspace(ipar[{I_POW_LOOP}], n_agents * max(n_obs, n_agents))",
-            "    sw = (np.zeros((3, 64), dtype=np.int64), np.zeros(64))",
+            "    sw = (_zeros_int(3 * 64).reshape((3, 64)), _zeros(64))",
             f"    steps, reason = _run(gains[b], fpar, ipar, state, sat, leader, od, odir, radii, "
             f"passed, pw, sw{_flt(slots)}{_SLOT_ARGS})"]
     settling = next(k for k, s in enumerate(slots) if s.role == "settling")
@@ -429,10 +410,11 @@ import math
 
 import numpy as np
 
-from formation.fast.atomics import (DRIVER_CACHED, PHASE, SMALL_PHASE, ONE_RUN_INLINE, STEP,
+from formation.fast.atomics import (DRIVER_CACHED, ONE_RUN_INLINE, STEP,
                                     advance as _advance, advance_rows as _advance_rows,
                                     compiled, fetch_add,
-                                    power_workspace as _power_workspace)
+                                    power_workspace as _power_workspace, zeros as _zeros,
+                                    zeros_bool as _zeros_bool, zeros_int as _zeros_int)
 from formation.kernels.npmath import nan_min
 '''
 
@@ -443,17 +425,21 @@ def source(slots: list[Slot], order: str, dim: int) -> str:
     description = "\n".join(f"{s.label}: {type(s.component).__module__}."
                             f"{type(s.component).__qualname__}" for s in slots)
     parts = [_HEADER.format(description=description), *imports, "", ""]
-    parts += _context(slots, local, dim) + [""]
-    parts += _control(slots, local, dim) + [""]
-    parts += _propagate(slots, local) + [""]
-    parts += _observe(slots, local) + [""]
+    phases = (_context(slots, local, dim) + [""] + _control(slots, local, dim) + [""]
+              + _propagate(slots, local) + [""] + _observe(slots, local) + [""])
+    phases = [Phase(block.split("\n")) for block in re.split(r"(?m)^(?=@)", "\n".join(phases))
+              if block.strip()]
+    rows = {name: row for row, (name, _) in enumerate(_ROWS)}
+    views = sorted(set().union(*(p.views() for p in phases)), key=lambda n: (int(n[1:]), rows[n[0]]))
+    view_lines = [_slices([int(n[1:])])[rows[n[0]]] for n in views]
     body = _RUN_PAPER if order == "paper" else _RUN_STANDARD
-    calls = {phase: _pass(phase) for phase in PHASES}
     has = bool(_flt(slots))
-    calls.update(flt=", flt" if has else "", flt0=", flt[0]" if has else "",
+    calls = dict(flt=", flt" if has else "", flt0=", flt[0]" if has else "",
                  flt1=", flt[1]" if has else "",
                  advance_flt="\n        _advance_rows(flt)" if has else "")
-    parts.append((_RUN_HEAD + body).format(order=order, F_DT=F_DT, I_STEPS=I_STEPS, **calls))
+    run = (_RUN_HEAD + body).format(order=order, F_DT=F_DT, I_STEPS=I_STEPS,
+                                    views="\n".join(view_lines), **calls)
+    parts.append(splice_calls(run, {p.name: p for p in phases}))
     parts += [""] + _simulate_one(slots, local, dim)
     parts.append(_DRIVERS)
     return _drop_unused_views("\n".join(parts))
