@@ -11,11 +11,13 @@ import numpy as np
 from ..kernels.jit import DRIVER, INLINE, ONE_RUN, STEP, cgutils, compiled, intrinsic
 from ..kernels.jit import njit, types
 
-__all__ = ["DRIVER_CACHED", "INLINE", "ONE_RUN", "STEP", "compiled",
-           "ONE_RUN_INLINE", "fetch_add", "zeros", "zeros_bool", "zeros_int", "advance", "advance_rows", "power_workspace", "njit"]
+__all__ = ["DRIVER_CACHED", "INLINE", "ONE_RUN", "STEP", "compiled", "ONE_RUN_INLINE",
+           "fetch_add", "zeros", "zeros_bool", "zeros_int", "advance", "advance_rows",
+           "power_workspace", "njit"]
 
 #: one candidate's run (allocates its buffers), inlined into the drivers: numba optimises
-#: each function again with everything it calls linked in, so a level less is a pass less
+#: each function again with everything it calls linked in, so a level less is a pass less;
+#: the allocators below, inlined where a run allocates
 ONE_RUN_INLINE = {**ONE_RUN, "inline": "always"}
 #: the driver (and everything it calls) goes to numba's disk cache; it releases the GIL, so
 #: that threads run it at once (one compiled driver serves one thread or many)
@@ -61,9 +63,10 @@ def advance_rows(record):
             record[0, j, i] = record[1, j, i]
 
 
-#: the buffers of one candidate's run all come from these three (numba compiles an
-#: implementation of ``np.zeros`` for each shape type and dtype it meets, about 0.2 s each;
-#: ``n + 0`` drops a literal size's own type); the loop reshapes them
+#: the buffers of one candidate's run all come from these three, zeroed (numba compiles an
+#: implementation of ``np.zeros`` or ``np.empty`` for each shape type, literal size and dtype
+#: it meets, about 0.2 s each; ``n + 0`` drops a literal size's own type); the loop reshapes
+#: them
 @compiled(ONE_RUN_INLINE)
 def zeros(n):
     """``np.zeros(n)`` (float64)."""

@@ -84,8 +84,8 @@ def _imports(slots: list[Slot]) -> tuple[list[str], dict]:
 
 #: what the step loop receives of the slots: their numbers, this candidate's tunables,
 #: state and scratch, each concatenated over the slots, and the offsets of slot k's part in
-#: ``offs[:, k:k + 2]`` (rows: data, tunables, state, scratch). Four flat arrays keep calls
-#: under CPython's 30 arguments (beyond, a call passes ``*args``, which numba cannot inline).
+#: ``offs[:, k:k + 2]`` (rows: data, tunables, state, scratch). Four flat arrays keep the
+#: loop's signature short; the loop cuts each slot's views once per candidate.
 _SLOT_ARGS = ", data, tune, state_all, scratch_all, offs"
 _ROWS = (("D", "data"), ("T", "tune"), ("S", "state_all"), ("W", "scratch_all"))
 
@@ -110,10 +110,6 @@ def _drop_unused_views(text: str) -> str:
         unused = {n for name, n in views.items() if not re.search(rf"\b{name}\b", rest)}
         kept.append("\n".join(line for n, line in enumerate(lines) if n not in unused))
     return "".join(kept)
-
-
-def _used(slots, *roles) -> list[int]:
-    return [k for k, s in enumerate(slots) if s.role in roles]
 
 
 def _context(slots, local, dim) -> list[str]:
@@ -352,7 +348,7 @@ def _simulate_one(slots, local, dim) -> list[str]:
     out += ["    dim = positions.shape[2]",
             "    state = _zeros(6 * n_agents * dim).reshape((6, n_agents, dim))",
             "    for i in range(n_agents):",
-            "        for d in range(positions.shape[2]):",
+            "        for d in range(dim):",
             "            state[0, i, d] = positions[b, i, d]",
             "            state[1, i, d] = velocities[b, i, d]",
             "    sat = _zeros_bool(2 * n_agents).reshape((2, n_agents))",
@@ -362,7 +358,8 @@ def _simulate_one(slots, local, dim) -> list[str]:
             "    passed = _zeros_bool(n_obs)",
             "    radii = _zeros(n_obs)"]
     if _flt(slots):     # the filter's record: active, change, infeasibility, barrier (row 3)
-        out += ["    flt = _zeros(8 * n_agents).reshape((2, 4, n_agents))", "    flt[0, 3, 0] = np.nan",
+        out += ["    flt = _zeros(8 * n_agents).reshape((2, 4, n_agents))",
+                "    flt[0, 3, 0] = np.nan",
                 "    flt[1, 3, 0] = np.nan"]
     obstacles = [k for k, s in enumerate(slots) if s.role == "obstacle"]
     for o, k in enumerate(obstacles):
@@ -429,16 +426,13 @@ def source(slots: list[Slot], order: str, dim: int) -> str:
               + _propagate(slots, local) + [""] + _observe(slots, local) + [""])
     phases = [Phase(block.split("\n")) for block in re.split(r"(?m)^(?=@)", "\n".join(phases))
               if block.strip()]
-    rows = {name: row for row, (name, _) in enumerate(_ROWS)}
-    views = sorted(set().union(*(p.views() for p in phases)), key=lambda n: (int(n[1:]), rows[n[0]]))
-    view_lines = [_slices([int(n[1:])])[rows[n[0]]] for n in views]
     body = _RUN_PAPER if order == "paper" else _RUN_STANDARD
     has = bool(_flt(slots))
     calls = dict(flt=", flt" if has else "", flt0=", flt[0]" if has else "",
                  flt1=", flt[1]" if has else "",
                  advance_flt="\n        _advance_rows(flt)" if has else "")
     run = (_RUN_HEAD + body).format(order=order, F_DT=F_DT, I_STEPS=I_STEPS,
-                                    views="\n".join(view_lines), **calls)
+                                    views="\n".join(_slices(range(len(slots)))), **calls)
     parts.append(splice_calls(run, {p.name: p for p in phases}))
     parts += [""] + _simulate_one(slots, local, dim)
     parts.append(_DRIVERS)
