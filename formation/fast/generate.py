@@ -422,6 +422,8 @@ def source(slots: list[Slot], order: str, dim: int) -> str:
     description = "\n".join(f"{s.label}: {type(s.component).__module__}."
                             f"{type(s.component).__qualname__}" for s in slots)
     parts = [_HEADER.format(description=description), *imports, "", ""]
+    # each builder writes its phases as functions, each after an "@phase" line; their bodies
+    # are spliced into the step loop where it calls them (formation.fast.splice)
     phases = (_context(slots, local, dim) + [""] + _control(slots, local, dim) + [""]
               + _propagate(slots, local) + [""] + _observe(slots, local) + [""])
     phases = [Phase(block.split("\n")) for block in re.split(r"(?m)^(?=@)", "\n".join(phases))
