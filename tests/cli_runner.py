@@ -14,3 +14,10 @@ def run(*args: str) -> tuple[int, str, str]:
     out, err = stdout.getvalue().decode(), stderr.getvalue().decode()
     assert "Traceback" not in err
     return code, out, err
+
+
+def assert_refused(args: tuple[str, ...], message: str) -> None:
+    """``formation ARGS`` exits 2 with one line of stderr that contains ``message``."""
+    code, _, err = run(*args)
+    assert code == 2, args
+    assert message in err and err.count("\n") == 1, (args, err)

@@ -7,7 +7,7 @@ import json
 
 
 import formation
-from cli_runner import run
+from cli_runner import assert_refused, run
 
 FMINCON = "24.0777,0.0021,66.2946,16.8299,22.0434,50.8013"
 GA = "91.9202,1.5019,82.4238,14.4036,34.2422,409.6430"
@@ -59,9 +59,7 @@ def test_robust_options_are_checked_at_the_boundary(tmp_path):
         (("compare", "paper", "--methods", "ga", "--robust", "quantile:2"), "--robust"),
     ]
     for args, message in cases:
-        code, _, err = run(*args)
-        assert code == 2, args
-        assert message in err and err.count("\n") == 1, (args, err)
+        assert_refused(args, message)
 
 
 def test_robust_optimize_reports_and_resumes(tmp_path):
@@ -89,9 +87,7 @@ def test_validate_options_are_checked_and_reported(tmp_path):
          "--validate-add"),
     ]
     for args, message in cases:
-        code, _, err = run(*args)
-        assert code == 2, args
-        assert message in err and err.count("\n") == 1, (args, err)
+        assert_refused(args, message)
     code, out, _ = run("optimize", "paper", "--method", "random-search", "--option", "batch=5",
                        "--budget", "5", "--robust", "worst", "--draws", "2", "--validate", "4",
                        "--validate-rounds", "2", "--out", str(tmp_path / "v"))

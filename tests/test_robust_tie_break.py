@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import formation
-from cli_runner import run
+from cli_runner import assert_refused, run
 from formation.problem import Problem
 from formation.robust import (TIE_WEIGHT, RobustSpec, Statistic, evaluate, parse_statistic,
                               tie_broken)
@@ -95,9 +95,7 @@ def test_tie_break_options_are_checked_at_the_boundary(tmp_path):
         (("optimize", str(bad)), "objective.robust.tie_break"),
     ]
     for args, message in cases:
-        code, _, err = run(*args)
-        assert code == 2, args
-        assert message in err and err.count("\n") == 1, (args, err)
+        assert_refused(args, message)
 
 
 def test_optimize_reports_and_resumes_only_the_same_tie_break(tmp_path):
