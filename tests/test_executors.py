@@ -81,6 +81,24 @@ def test_dask_local_cluster_gives_identical_results(in_process):
     np.testing.assert_array_equal(in_process[0].best_design, remote[0].best_design)
 
 
+def _scheduler_address(address_file, timeout):
+    """The address in a scheduler file, once the scheduler has finished writing it.
+
+    ``dask scheduler`` creates the file before it writes the JSON, so a file that
+    exists may still be empty or partial for a moment.
+    """
+    import json
+
+    deadline = time.monotonic() + timeout
+    while True:
+        try:
+            return json.loads(address_file.read_text())["address"]
+        except (FileNotFoundError, json.JSONDecodeError, KeyError):
+            if time.monotonic() > deadline:
+                raise
+            time.sleep(0.2)
+
+
 def test_dask_scheduler_and_worker_processes_on_loopback(tmp_path):
     dask = shutil.which("dask", path=os.path.dirname(sys.executable)) or shutil.which("dask")
     assert dask is not None, "the dask command comes with distributed"
@@ -91,12 +109,7 @@ def test_dask_scheduler_and_worker_processes_on_loopback(tmp_path):
                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     worker = None
     try:
-        deadline = time.monotonic() + 60
-        while not address_file.exists() and time.monotonic() < deadline:
-            time.sleep(0.2)
-        import json
-
-        address = json.loads(address_file.read_text())["address"]
+        address = _scheduler_address(address_file, timeout=60)
         assert address.startswith("tcp://127.0.0.1:")
         worker = subprocess.Popen([dask, "worker", "--scheduler-file", str(address_file),
                                    "--nthreads", "1", "--nworkers", "2", *common],
