@@ -6,13 +6,15 @@ their digest), so nothing stale is loaded.
 
 from __future__ import annotations
 
+from contextlib import contextmanager
+
 import numpy as np
 
 from ..kernels.jit import DRIVER, INLINE, ONE_RUN, STEP, cgutils, compiled, intrinsic
 from ..kernels.jit import njit, types
 
 __all__ = ["DRIVER_CACHED", "INLINE", "ONE_RUN", "STEP", "compiled", "ONE_RUN_INLINE",
-           "fetch_add", "zeros", "zeros_bool", "zeros_int", "advance", "advance_rows",
+           "scalar_loops", "fetch_add", "zeros", "zeros_bool", "zeros_int", "advance", "advance_rows",
            "power_workspace", "njit"]
 
 #: one candidate's run (allocates its buffers), inlined into the drivers: numba optimises
@@ -22,6 +24,29 @@ ONE_RUN_INLINE = {**ONE_RUN, "inline": "always"}
 #: the driver (and everything it calls) goes to numba's disk cache; it releases the GIL, so
 #: that threads run it at once (one compiled driver serves one thread or many)
 DRIVER_CACHED = {**DRIVER, "cache": True}
+
+
+@contextmanager
+def scalar_loops():
+    """LLVM's loop vectorizer off while a generated loop compiles (numba reads
+    ``numba.config.LOOP_VECTORIZE`` when it optimises each function).
+
+    The loops of a step run over a few agents and two or three coordinates; the
+    vectorizer gives each a vector body, a scalar remainder and run-time checks,
+    which made the paper's step 7 % slower and its compile 1.2 s longer. Without
+    fast-math LLVM keeps every floating-point operation, so the numbers are the
+    same. The switch is process-wide while it is held: another thread compiling
+    numba code at that moment compiles it without the vectorizer too (slower
+    perhaps, never different). Part of this module, so part of every loop's digest.
+    """
+    import numba
+
+    previous = numba.config.LOOP_VECTORIZE
+    numba.config.LOOP_VECTORIZE = 0
+    try:
+        yield
+    finally:
+        numba.config.LOOP_VECTORIZE = previous
 
 
 @intrinsic

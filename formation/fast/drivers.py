@@ -20,6 +20,7 @@ from ..engine import CandidateParams, Model, Outcome
 from ..kernels.jit import numba
 from ..kernels.npmath import power_loop
 from . import generate
+from .atomics import scalar_loops
 from .compose import compose, gains_table, initial_states, layout_of, tune_table
 
 
@@ -100,9 +101,8 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
     out_values = np.empty((batch, 2 + len(model.metrics)))
     out_ints = np.zeros((batch, 3), dtype=np.int64)
     workers = min(threads, batch)
-    if not module.run_batch.signatures:   # a first call compiles or loads: one process at a time
-        with generate.locked(module.LOCK):
-            _drive(module, _no_steps(args), 1, out_values, out_ints)
+    if not module.run_batch.signatures:
+        _first_call(module, args, out_values, out_ints)
     _drive(module, args, workers, out_values, out_ints)
     return _outcome(model, out_values, out_ints)
 
@@ -112,6 +112,13 @@ def _no_steps(args: tuple) -> tuple:
     ipar = args[4].copy()
     ipar[generate.I_STEPS] = 0
     return (*args[:4], ipar, *args[5:])
+
+
+def _first_call(module, args: tuple, out_values, out_ints) -> None:
+    """Compile ``module``'s driver or load it from numba's cache, one process at a time,
+    by a run of zero steps."""
+    with generate.locked(module.LOCK), scalar_loops():
+        _drive(module, _no_steps(args), 1, out_values, out_ints)
 
 
 def _drive(module, args: tuple, workers: int, out_values, out_ints) -> None:
@@ -163,8 +170,7 @@ def warmup(model: Model | None = None) -> float:
         args = arguments(model, slots, params)
         out_values = np.empty((2, 2 + len(model.metrics)))
         out_ints = np.zeros((2, 3), dtype=np.int64)
-        with generate.locked(module.LOCK):
-            _drive(module, _no_steps(args), 1, out_values, out_ints)
+        _first_call(module, args, out_values, out_ints)
     return time.perf_counter() - start
 
 
