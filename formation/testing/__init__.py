@@ -143,8 +143,11 @@ Modules
 terms, checks), ``motion`` (dynamics, limits, obstacles, leaders),
 ``stateful`` (schedules, metrics over a run), ``optimisers``, ``contexts``
 (:func:`make_context`, :func:`make_run`), ``arrays`` (copy, freeze, slice),
-``config`` (the sizes above). Import from ``formation.testing`` itself: the
-module layout may change.
+``config`` (the sizes above); for kernels, ``kernels`` (the entry points),
+``kernel_inputs`` (what a kernel reads), ``kernel_checker`` (calling and
+comparing), ``kernel_motion`` and ``kernel_context_groups`` (the groups'
+checks); ``filters`` (safety filters). Import from ``formation.testing``
+itself: the module layout may change.
 """
 
 from __future__ import annotations

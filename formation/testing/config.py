@@ -4,6 +4,8 @@ from __future__ import annotations
 
 from ..interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, Leader, Limits,
                           Metric, Obstacle)
+from ..kernels import (CheckKernels, DynamicsKernels, LeaderKernels, LimitsKernels, MetricKernels,
+                       ObstacleKernels, ScheduleKernels, TermKernels)
 
 #: interface of each registry group the kit checks as a component (optimisers: see OPTIMISERS)
 INTERFACES: dict[str, type] = {
@@ -43,3 +45,8 @@ CTX_CACHED = ("relative_positions", "squared_distances", "distances", "clearance
               "leader_offset", "leader_distance")
 #: groups whose methods take a StepContext
 CONTEXT_GROUPS = ("terms", "checks", "schedules", "metrics")
+#: group -> the kernel description its interface uses (metrics: SettlingKernels for a
+#: settling metric)
+KERNEL_GROUPS = {"terms": TermKernels, "dynamics": DynamicsKernels, "schedules": ScheduleKernels,
+                 "leaders": LeaderKernels, "obstacles": ObstacleKernels, "limits": LimitsKernels,
+                 "checks": CheckKernels, "metrics": MetricKernels}

@@ -231,7 +231,7 @@ def _check_kernel(cls, instance, kwargs, ctx, nominal, tune, expected, where, re
 
     from ..kernels import FilterKernels, Layout, NoKernel, resolve
     from ..kernels.npmath import nan_min
-    from .kernels import _Own, _reads, _Workspaces
+    from .kernel_inputs import _Own, _reads, _Workspaces
 
     batch, agents, dim = ctx.positions.shape
     layout = Layout(agents=agents, dim=dim, obstacles=ctx.obstacle_distance.shape[1], dt=DT)
