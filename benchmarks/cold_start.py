@@ -1,16 +1,20 @@
 """How long a first run takes with every cache empty, and a later run from a filled cache.
 
-Runs, in fresh processes sharing empty caches of their own (the generated
-loops' directory ``FORMATION_CACHE_DIR`` and numba's ``NUMBA_CACHE_DIR``),
-as a user's first commands after installing:
+Runs, in fresh processes with empty caches (the generated loops' directory
+``FORMATION_CACHE_DIR`` and numba's ``NUMBA_CACHE_DIR``), a user's first
+commands after installing:
 
 * ``formation simulate paper``, cold: a batch this small runs on numpy while
   the step loop is not compiled (``backends.SMALL_BATCH``), so it compiles
   nothing;
 * ``formation reproduce``, cold: compiles the paper's step loop (one driver);
+  README's first command;
+* ``formation reproduce --out DIR``, cold: the same loop, then the figures and
+  the recorded runs behind them;
 
-then both again with the caches reproduce filled (load, no compile), and the
-time to load the paper's loop from that cache alone.
+each command from empty caches of its own, then again from the caches it
+filled (warm: load, no compile), and the time to load the paper's loop from
+the filled cache alone.
 
     python benchmarks/cold_start.py
 
@@ -31,6 +35,7 @@ import time
 COMMANDS = {
     "simulate": ["simulate", "paper"],
     "reproduce": ["reproduce"],
+    "reproduce --out": ["reproduce", "--out"],
 }
 
 LOAD_ONLY = ("import time, formation\n"
@@ -46,23 +51,29 @@ def timed(argv: list[str], env: dict) -> float:
     return time.perf_counter() - start
 
 
+def empty_caches(root: str) -> dict:
+    """The environment of a process whose caches (loops, numba's) start empty under ``root``."""
+    return {**os.environ, "FORMATION_CACHE_DIR": os.path.join(root, "formation"),
+            "NUMBA_CACHE_DIR": os.path.join(root, "numba")}
+
+
 def main() -> None:
     argparse.ArgumentParser(description=__doc__.splitlines()[0]).parse_args()
     exe = shutil.which("formation") or sys.exit("formation is not installed in this environment")
     print(f"python {sys.version.split()[0]}; load average {os.getloadavg()[0]:.2f}; "
           f"{os.cpu_count()} cores")
-    with tempfile.TemporaryDirectory() as caches, tempfile.TemporaryDirectory() as out:
-        env = {**os.environ, "FORMATION_CACHE_DIR": os.path.join(caches, "formation"),
-               "NUMBA_CACHE_DIR": os.path.join(caches, "numba")}
-        times = {}
-        for state in ("cold", "warm"):
-            for name, argv in COMMANDS.items():
-                extra = ["--out", os.path.join(out, state)] if name == "reproduce" else []
+    times, load = {}, None
+    with tempfile.TemporaryDirectory() as scratch:
+        for n, (name, argv) in enumerate(COMMANDS.items()):
+            env = empty_caches(os.path.join(scratch, f"caches{n}"))
+            for state in ("cold", "warm"):
+                extra = [os.path.join(scratch, f"out{n}-{state}")] if argv[-1] == "--out" else []
                 times[name, state] = timed([exe, *argv, *extra], env)
-        load = subprocess.run([sys.executable, "-c", LOAD_ONLY], env=env, check=True,
-                              capture_output=True, text=True).stdout.strip()
-    for name, argv in COMMANDS.items():
-        print(f"formation {' '.join(argv):<16} cold {times[name, 'cold']:6.1f} s   "
+            if name == "reproduce":
+                load = subprocess.run([sys.executable, "-c", LOAD_ONLY], env=env, check=True,
+                                      capture_output=True, text=True).stdout.strip()
+    for name in COMMANDS:
+        print(f"formation {name:<16} cold {times[name, 'cold']:6.1f} s   "
               f"warm {times[name, 'warm']:6.1f} s")
     print(f"the paper's loop loaded from the filled cache in {float(load):.2f} s")
 
