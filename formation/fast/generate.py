@@ -112,12 +112,11 @@ def _drop_unused_views(text: str) -> str:
     return "".join(kept)
 
 
-def _context(slots, local, dim) -> list[str]:
+def _context(slots, local, dim) -> list[Phase]:
     leader = next(k for k, s in enumerate(slots) if s.role == "leader")
     z = "r[i, 2]" if dim == 3 else "0.0"
     zl = "rl[2]" if dim == 3 else "0.0"
-    out = ["@phase",
-           "def _context(t, r, rl, vl, od, odir, radii, passed, pw, sw):",
+    out = ["def _context(t, r, rl, vl, od, odir, radii, passed, pw, sw):",
            "    n_agents = r.shape[0]",
            f"    {local[leader, 'state']}(D{leader}, t, rl, vl)",
            "    lod = np.inf", "    allp = True", "    clearance = np.inf"]
@@ -153,21 +152,19 @@ def _context(slots, local, dim) -> list[str]:
             "                x = r[i, d] - r[j, d]",
             "                s += x * x",
             "            smallest = nan_min(smallest, s)",
-            "    return lod, allp, math.sqrt(smallest), clearance", ""]
-    return out
+            "    return lod, allp, math.sqrt(smallest), clearance"]
+    return [Phase(out)]
 
 
-def _control(slots, local, dim) -> list[str]:
+def _control(slots, local, dim) -> list[Phase]:
     names = _Names.CONTROL
     terms = [k for k, s in enumerate(slots) if s.role == "term"]
     limits = next(k for k, s in enumerate(slots) if s.role == "limits")
     schedule = next(k for k, s in enumerate(slots) if s.role == "schedule")
-    out = ["@phase",
-           "def _select(t, dt, r, v, rl, vl, od, odir, radii, lod, lp, pw, sw):",
-           f"    return {local[schedule, 'select']}(D{schedule}, T{schedule}"
-           f"{_reads(slots[schedule], schedule, slots[schedule].kernels.reads, names)})", "",
-           "@phase",
-           f"def _control(mode, t, dt, r, v, rl, vl, od, odir, radii, lod, lp, G, acc, sat, pw, "
+    select = ["def _select(t, dt, r, v, rl, vl, od, odir, radii, lod, lp, pw, sw):",
+              f"    return {local[schedule, 'select']}(D{schedule}, T{schedule}"
+              f"{_reads(slots[schedule], schedule, slots[schedule].kernels.reads, names)})"]
+    out = [f"def _control(mode, t, dt, r, v, rl, vl, od, odir, radii, lod, lp, G, acc, sat, pw, "
            f"sw{_flt(slots)}):"]
     for k in terms:
         if (k, "prepare") in local:
@@ -197,8 +194,8 @@ def _control(slots, local, dim) -> list[str]:
         out += _change_lines(local, limits, dim)
     if dim == 3:
         out.append("        acc[i, 2] = az")
-    out += ["        sat[i] = clipped", ""]
-    return out
+    out.append("        sat[i] = clipped")
+    return [Phase(select), Phase(out)]
 
 
 _FILTER_RECORD = ("filter_active", "filter_change", "filter_infeasibility", "barrier")
@@ -240,19 +237,17 @@ def _change_lines(local, limits, dim) -> list[str]:
     return out + ["            change = math.sqrt(s)", "        flt[1, i] = change"]
 
 
-def _propagate(slots, local) -> list[str]:
+def _propagate(slots, local) -> list[Phase]:
     dyn = next(k for k, s in enumerate(slots) if s.role == "dynamics")
     limits = next(k for k, s in enumerate(slots) if s.role == "limits")
-    return ["@phase",
-            "def _propagate(dt, r, v, a, rn, vn):",
-            f"    {local[dyn, 'step']}(D{dyn}, T{dyn}, S{dyn}, dt, r, v, a, rn, vn)",
-            f"    {local[limits, 'limit_speed']}(D{limits}, T{limits}, vn)", ""]
+    return [Phase(["def _propagate(dt, r, v, a, rn, vn):",
+                   f"    {local[dyn, 'step']}(D{dyn}, T{dyn}, S{dyn}, dt, r, v, a, rn, vn)",
+                   f"    {local[limits, 'limit_speed']}(D{limits}, T{limits}, vn)"])]
 
 
-def _observe(slots, local) -> list[str]:
+def _observe(slots, local) -> list[Phase]:
     names = _Names.OBSERVE
-    out = ["@phase",
-           f"def _observe(t, dt, mode, lp, lod, closest, clearance, r, v, rl, vl, a, sat0, od, "
+    out = [f"def _observe(t, dt, mode, lp, lod, closest, clearance, r, v, rl, vl, a, sat0, od, "
            f"odir, radii, pw, sw, fpar, ipar{_flt(slots).replace('flt', 'flt0')}):",
            "    reason = -1"]
     checks = [k for k, s in enumerate(slots) if s.role == "check"]
@@ -270,8 +265,8 @@ def _observe(slots, local) -> list[str]:
             reads = _reads(slot, k, slot.kernels.reads, names)
             out.append(f"    {local[k, 'update']}(D{k}, T{k}{reads})")
     out += [f"    capped = ipar[{I_HAS_CAP}] == 1 and partial >= fpar[{F_CAP}]",
-            "    return reason, reason >= 0 or done or capped", ""]
-    return out
+            "    return reason, reason >= 0 or done or capped"]
+    return [Phase(out)]
 
 
 _RUN_HEAD = '''
@@ -422,12 +417,10 @@ def source(slots: list[Slot], order: str, dim: int) -> str:
     description = "\n".join(f"{s.label}: {type(s.component).__module__}."
                             f"{type(s.component).__qualname__}" for s in slots)
     parts = [_HEADER.format(description=description), *imports, "", ""]
-    # each builder writes its phases as functions, each after an "@phase" line; their bodies
-    # are spliced into the step loop where it calls them (formation.fast.splice)
-    phases = (_context(slots, local, dim) + [""] + _control(slots, local, dim) + [""]
-              + _propagate(slots, local) + [""] + _observe(slots, local) + [""])
-    phases = [Phase(block.split("\n")) for block in re.split(r"(?m)^(?=@)", "\n".join(phases))
-              if block.strip()]
+    # each builder writes its phases as functions, whose bodies are spliced into the step
+    # loop where it calls them (formation.fast.splice)
+    phases = (_context(slots, local, dim) + _control(slots, local, dim)
+              + _propagate(slots, local) + _observe(slots, local))
     body = _RUN_PAPER if order == "paper" else _RUN_STANDARD
     has = bool(_flt(slots))
     calls = dict(flt=", flt" if has else "", flt0=", flt[0]" if has else "",
