@@ -1,6 +1,8 @@
-"""The Python API for studies: optimise, compare, and read run directories back.
+"""The Python API for studies: optimise, compare, analyse; and read run directories back.
 
-The command line calls exactly these::
+Reading a run directory back (:func:`open_run`, :class:`RunRecord`,
+:class:`RunError`) lives in :mod:`formation.run_records` and is re-exported
+here. The command line calls exactly these::
 
     import formation
 
@@ -15,19 +17,14 @@ The command line calls exactly these::
 
 from __future__ import annotations
 
-import csv
 import dataclasses
-import json
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
-from .errors import FormationError
-
-
-class RunError(FormationError, ValueError):
-    """A directory that is not a run directory, or whose files cannot be read."""
+# the run records live in their own module; formation.studies.open_run etc. stay importable
+from .run_records import SUMMARY_FILES, RunError, RunRecord, _columns, _json, open_run  # noqa: F401
 
 
 @dataclass
@@ -459,101 +456,3 @@ def _default_locus(scenario, mode: int) -> str | None:
         if var.target.component == "gains" and var.target.mode == mode:
             return var.name
     return None
-
-
-@dataclass
-class RunRecord:
-    """A run directory read back.
-
-    Attributes
-    ----------
-    path : Path
-    kind : str or None
-        The command that wrote it (``optimize``, ``compare``, ``pareto``, ...).
-    identity : dict
-        ``run.json``: what was run.
-    result : dict
-        ``result.json`` (or the command's summary file), empty if absent.
-    evaluations : dict of str to ndarray
-        ``evaluations.csv`` by column: numbers as float arrays, text
-        (``failure``) as object arrays; empty if absent.
-    figures : list of Path
-        Every PNG in the directory.
-    """
-
-    path: Path
-    kind: str | None
-    identity: dict
-    result: dict
-    evaluations: dict = field(default_factory=dict)
-    figures: list = field(default_factory=list)
-
-    @property
-    def scenario(self):
-        """The resolved scenario of the run (``scenario.yaml``)."""
-        from .scenario import load_scenario
-
-        return load_scenario(self._file("scenario.yaml"))
-
-    @property
-    def best(self):
-        """The scenario with the best design written in (``best.yaml``)."""
-        from .scenario import load_scenario
-
-        return load_scenario(self._file("best.yaml"))
-
-    @property
-    def best_design(self) -> np.ndarray:
-        if "best_design" in self.result:
-            return np.array(self.result["best_design"], dtype=np.float64)
-        return self.best.design.initial
-
-    def _file(self, name: str) -> Path:
-        path = self.path / name
-        if not path.is_file():
-            raise RunError(f"{self.path}: no {name} in this run directory")
-        return path
-
-
-SUMMARY_FILES = ("result.json", "summary.json", "compare.json", "pareto.json", "analysis.json",
-                 "reproduce.json", "simulate.json")
-
-
-def open_run(path) -> RunRecord:
-    """Read any run directory back (optimize, compare, pareto, evaluate, simulate)."""
-    path = Path(path)
-    if not path.is_dir():
-        raise RunError(f"{path}: expected a run directory")
-    identity = _json(path / "run.json")
-    result = next((_json(path / name) for name in SUMMARY_FILES if (path / name).is_file()), {})
-    if not identity and not result:
-        raise RunError(f"{path}: not a run directory (no run.json and no "
-                       f"{', '.join(SUMMARY_FILES)})")
-    evaluations = _columns(path / "evaluations.csv") if (path / "evaluations.csv").is_file() else {}
-    return RunRecord(path, identity.get("kind"), identity, result, evaluations,
-                     sorted(path.glob("*.png")))
-
-
-def _json(path: Path) -> dict:
-    if not path.is_file():
-        return {}
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise RunError(f"{path}: unreadable ({exc})") from None
-
-
-def _columns(path: Path) -> dict:
-    with open(path, newline="", encoding="utf-8") as stream:
-        rows = list(csv.reader(stream))
-    if not rows:
-        return {}
-    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
-    out = {}
-    for j, name in enumerate(header):
-        values = [r[j] for r in body]
-        try:
-            out[name] = np.array([float(v) if v != "" else np.nan for v in values])
-        except ValueError:
-            out[name] = np.array([v or None for v in values], dtype=object)
-    return out

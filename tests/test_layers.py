@@ -34,14 +34,14 @@ PACKAGES = {"formation": "formation", "plugins": "formation.plugins", "cli": "fo
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("errors", "suggest", "yamlio", "frozen", "notices", "output")),
     ("contracts", ("params", "interfaces", "optimiser", "kernels")),
-    ("engine", ("engine", "fast")),
+    ("engine", ("engine", "engine_data", "fast")),
     ("registry", ("registry",)),
     ("scenario", ("validate", "overrides", "initial", "design", "design_section", "metric_names",
                   "objective", "robust", "uncertainty", "scenario")),
     ("execution", ("backends", "executors")),
     ("api", ("api", "draws", "robust_problem", "problem", "records", "rundir", "study", "front",
              "pareto_extremes", "pareto_refine", "pareto_seeds", "pareto_study", "analysis", "figures", "plotting",
-             "plot_robust", "run_report", "studies", "testing", "__init__")),
+             "plot_robust", "run_records", "run_report", "studies", "testing", "__init__")),
     ("plugins", ("plugins",)),
     ("cli", ("cli",)),
 ]
