@@ -23,9 +23,14 @@ def clearance(data, tune, min_clearance, obstacle_radius):
 @kernel
 def finite(data, tune, positions, velocities):
     """:class:`FiniteState`: any position or velocity component inf or nan."""
+    r, v = positions, velocities
+    three = r.shape[1] == 3
     hit = False
-    for i in range(positions.shape[0]):
-        for d in range(positions.shape[1]):
-            if not (math.isfinite(positions[i, d]) and math.isfinite(velocities[i, d])):
-                hit = True
+    for i in range(r.shape[0]):
+        finite = (math.isfinite(r[i, 0]) and math.isfinite(v[i, 0]) and math.isfinite(r[i, 1])
+                  and math.isfinite(v[i, 1]))
+        if three:
+            finite = finite and math.isfinite(r[i, 2]) and math.isfinite(v[i, 2])
+        if not finite:
+            hit = True
     return hit

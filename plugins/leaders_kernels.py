@@ -10,9 +10,13 @@ from formation.kernels import kernel
 def constant_velocity(data, t, position, velocity):
     """``data`` = (start (D), velocity (D)): position ``start + velocity t``."""
     dim = position.shape[0]
-    for d in range(dim):
-        position[d] = data[d] + data[dim + d] * t
-        velocity[d] = data[dim + d]
+    position[0] = data[0] + data[dim] * t
+    position[1] = data[1] + data[dim + 1] * t
+    velocity[0] = data[dim]
+    velocity[1] = data[dim + 1]
+    if dim == 3:
+        position[2] = data[2] + data[5] * t
+        velocity[2] = data[5]
 
 
 @kernel

@@ -32,10 +32,13 @@ def speed_clip(data, tune, v_next):
         return
     limit = data[3]
     n_agents, dim = v_next.shape
+    three = dim == 3
     for i in range(n_agents):
         s = 0.0
-        for d in range(dim):
-            s += v_next[i, d] * v_next[i, d]
+        s += v_next[i, 0] * v_next[i, 0]
+        s += v_next[i, 1] * v_next[i, 1]
+        if three:
+            s += v_next[i, 2] * v_next[i, 2]
         speed = math.sqrt(s)
         if speed > limit:
             for d in range(dim):

@@ -29,19 +29,28 @@ def velocity_error(velocities, leader_velocity, scratch, sum_workspace):
     squares, then the lag squares)."""
     v, vl = velocities, leader_velocity
     n_agents, dim = v.shape
+    three = dim == 3          # components written out: a loop over 2 or 3 costs more
     p = 0
     for i in range(n_agents):
         for j in range(i + 1, n_agents):
-            for d in range(dim):
-                x = v[i, d] - v[j, d]
-                scratch[p] = x * x
-                p += 1
+            x = v[i, 0] - v[j, 0]
+            scratch[p] = x * x
+            y = v[i, 1] - v[j, 1]
+            scratch[p + 1] = y * y
+            if three:
+                z = v[i, 2] - v[j, 2]
+                scratch[p + 2] = z * z
+            p += dim
     q = p
     for i in range(n_agents):
-        for d in range(dim):
-            x = v[i, d] - vl[d]
-            scratch[q] = x * x
-            q += 1
+        x = v[i, 0] - vl[0]
+        scratch[q] = x * x
+        y = v[i, 1] - vl[1]
+        scratch[q + 1] = y * y
+        if three:
+            z = v[i, 2] - vl[2]
+            scratch[q + 2] = z * z
+        q += dim
     spread = math.sqrt(0.0 + pairwise_sum(scratch, 0, p, sum_workspace))
     return spread + math.sqrt(0.0 + pairwise_sum(scratch, p, q - p, sum_workspace))
 
@@ -173,11 +182,14 @@ def saturated_update(data, tune, state, saturated):
 def peak_speed_update(data, tune, state, velocities):
     """The fastest agent's speed so far (nan-propagating)."""
     v = velocities
+    three = v.shape[1] == 3
     fastest = -np.inf
     for i in range(v.shape[0]):
         s = 0.0
-        for d in range(v.shape[1]):
-            s += v[i, d] * v[i, d]
+        s += v[i, 0] * v[i, 0]
+        s += v[i, 1] * v[i, 1]
+        if three:
+            s += v[i, 2] * v[i, 2]
         fastest = nan_max(fastest, s)
     state[0] = nan_max(state[0], math.sqrt(fastest))
 
@@ -186,11 +198,14 @@ def peak_speed_update(data, tune, state, velocities):
 def effort_update(data, tune, state, dt, acceleration, scratch, sum_workspace):
     """``sum |u|^2 dt`` with numpy's summation order of the squares."""
     a = acceleration
+    dim = a.shape[1]
     q = 0
     for i in range(a.shape[0]):
-        for d in range(a.shape[1]):
-            scratch[q] = a[i, d] * a[i, d]
-            q += 1
+        scratch[q] = a[i, 0] * a[i, 0]
+        scratch[q + 1] = a[i, 1] * a[i, 1]
+        if dim == 3:
+            scratch[q + 2] = a[i, 2] * a[i, 2]
+        q += dim
     state[0] += (0.0 + pairwise_sum(scratch, 0, q, sum_workspace)) * dt
 
 
@@ -198,10 +213,13 @@ def effort_update(data, tune, state, dt, acceleration, scratch, sum_workspace):
 def final_leader_update(data, tune, state, positions, leader_position):
     """The largest agent-leader distance at the latest observed step (nan-propagating)."""
     r, rl = positions, leader_position
+    three = r.shape[1] == 3
     farthest = -np.inf
     for i in range(r.shape[0]):
         s = 0.0
-        for d in range(r.shape[1]):
-            s += (r[i, d] - rl[d]) * (r[i, d] - rl[d])
+        s += (r[i, 0] - rl[0]) * (r[i, 0] - rl[0])
+        s += (r[i, 1] - rl[1]) * (r[i, 1] - rl[1])
+        if three:
+            s += (r[i, 2] - rl[2]) * (r[i, 2] - rl[2])
         farthest = nan_max(farthest, math.sqrt(s))
     state[0] = farthest

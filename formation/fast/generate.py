@@ -148,9 +148,8 @@ def _context(slots, local, dim) -> list[Phase]:
             "    for i in range(n_agents):",
             "        for j in range(i + 1, n_agents):",
             "            s = 0.0",
-            "            for d in range(r.shape[1]):",
-            "                x = r[i, d] - r[j, d]",
-            "                s += x * x",
+            *(line for d in range(dim)
+              for line in (f"            x = r[i, {d}] - r[j, {d}]", "            s += x * x")),
             "            smallest = nan_min(smallest, s)",
             "    return lod, allp, math.sqrt(smallest), clearance"]
     return [Phase(out)]
