@@ -33,7 +33,7 @@ import tempfile
 import time
 
 COMMANDS = {
-    "simulate": ["simulate", "paper"],
+    "simulate paper": ["simulate", "paper"],
     "reproduce": ["reproduce"],
     "reproduce --out": ["reproduce", "--out"],
 }
