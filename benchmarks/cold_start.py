@@ -1,8 +1,10 @@
-"""How long a first run takes with every cache empty, and a later run from a filled cache.
+"""How long a first run takes with formation's and numba's caches empty, and a later run from
+a filled cache.
 
 Runs, in fresh processes with empty caches (the generated loops' directory
-``FORMATION_CACHE_DIR`` and numba's ``NUMBA_CACHE_DIR``), a user's first
-commands after installing:
+``FORMATION_CACHE_DIR`` and numba's ``NUMBA_CACHE_DIR``; matplotlib's font
+cache, per user, is kept, as a new virtual environment keeps it), a user's
+first commands after installing:
 
 * ``formation simulate paper``, cold: a batch this small runs on numpy while
   the step loop is not compiled (``backends.SMALL_BATCH``), so it compiles

@@ -378,7 +378,7 @@ def verdicts(cost: list[dict], python_rows: list[dict], warm: dict, help_s: floa
              for text, value, unit, ok in checks]
     if big["fast_all"] is not None:
         lines.insert(1, f"info  the same with the fast path on {big['threads']} threads: "
-                        f"{big['fast_all'] / big['reference']:.2f}x")
+                        f"{big['fast_all'] / big['tight']:.2f}x")
     return "\n".join(lines)
 
 

@@ -27,10 +27,10 @@ def finite(data, tune, positions, velocities):
     three = r.shape[1] == 3
     hit = False
     for i in range(r.shape[0]):
-        finite = (math.isfinite(r[i, 0]) and math.isfinite(v[i, 0]) and math.isfinite(r[i, 1])
-                  and math.isfinite(v[i, 1]))
+        ok = (math.isfinite(r[i, 0]) and math.isfinite(v[i, 0]) and math.isfinite(r[i, 1])
+              and math.isfinite(v[i, 1]))
         if three:
-            finite = finite and math.isfinite(r[i, 2]) and math.isfinite(v[i, 2])
-        if not finite:
+            ok = ok and math.isfinite(r[i, 2]) and math.isfinite(v[i, 2])
+        if not ok:
             hit = True
     return hit

@@ -15,8 +15,8 @@ def constant_velocity(data, t, position, velocity):
     velocity[0] = data[dim]
     velocity[1] = data[dim + 1]
     if dim == 3:
-        position[2] = data[2] + data[5] * t
-        velocity[2] = data[5]
+        position[2] = data[2] + data[dim + 2] * t
+        velocity[2] = data[dim + 2]
 
 
 @kernel

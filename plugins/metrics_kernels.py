@@ -199,11 +199,12 @@ def effort_update(data, tune, state, dt, acceleration, scratch, sum_workspace):
     """``sum |u|^2 dt`` with numpy's summation order of the squares."""
     a = acceleration
     dim = a.shape[1]
+    three = dim == 3
     q = 0
     for i in range(a.shape[0]):
         scratch[q] = a[i, 0] * a[i, 0]
         scratch[q + 1] = a[i, 1] * a[i, 1]
-        if dim == 3:
+        if three:
             scratch[q + 2] = a[i, 2] * a[i, 2]
         q += dim
     state[0] += (0.0 + pairwise_sum(scratch, 0, q, sum_workspace)) * dt

@@ -447,3 +447,18 @@ def test_a_mixin_override_loses_the_inherited_kernels():
     with pytest.raises(NoKernel, match="overrides acceleration"):
         resolve(_DoubledMatch(), TermKernels, Layout(4, 2, 1, 0.1))
     resolve(LeaderVelocityMatch(), TermKernels, Layout(4, 2, 1, 0.1))   # the built-in keeps them
+
+
+def test_loop_vectorizer_is_off_only_while_a_loop_compiles():
+    import numba
+    from numba.core.compiler_lock import global_compiler_lock
+
+    from formation.fast.atomics import scalar_loops
+
+    before = numba.config.LOOP_VECTORIZE
+    with pytest.raises(RuntimeError, match="compile failed"):
+        with scalar_loops():
+            assert numba.config.LOOP_VECTORIZE == 0
+            assert global_compiler_lock.is_locked()     # no other thread compiles meanwhile
+            raise RuntimeError("compile failed")
+    assert numba.config.LOOP_VECTORIZE == before

@@ -34,19 +34,23 @@ def scalar_loops():
     The loops of a step run over a few agents and two or three coordinates; the
     vectorizer gives each a vector body, a scalar remainder and run-time checks,
     which made the paper's step 7 % slower and its compile 1.2 s longer. Without
-    fast-math LLVM keeps every floating-point operation, so the numbers are the
-    same. The switch is process-wide while it is held: another thread compiling
-    numba code at that moment compiles it without the vectorizer too (slower
-    perhaps, never different). Part of this module, so part of every loop's digest.
+    fast-math LLVM reorders no floating-point operation either way, and without
+    the vectorizer every math call stays the scalar one, so the numbers are the
+    numpy engine's. The switch is process-wide, so it is held under numba's
+    compiler lock: no other thread compiles while it is off, and threads that
+    hold it in turn restore it in turn. Part of this module, so part of every
+    loop's digest.
     """
     import numba
+    from numba.core.compiler_lock import global_compiler_lock
 
-    previous = numba.config.LOOP_VECTORIZE
-    numba.config.LOOP_VECTORIZE = 0
-    try:
-        yield
-    finally:
-        numba.config.LOOP_VECTORIZE = previous
+    with global_compiler_lock:
+        previous = numba.config.LOOP_VECTORIZE
+        numba.config.LOOP_VECTORIZE = 0
+        try:
+            yield
+        finally:
+            numba.config.LOOP_VECTORIZE = previous
 
 
 @intrinsic

@@ -1,6 +1,6 @@
 """The core of a kernel check: set-up, calling, comparing and the messages.
 
-:class:`KernelChecker` holds one component (one configuration) and what
+:class:`KernelCheckBase` holds one component (one configuration) and what
 every group's check needs: it imports the kernels its description names,
 packs the component for a layout (a :class:`~formation.kernels.NoKernel` is
 a skip), calls a kernel with its inputs guarded against writes, and compares
@@ -91,7 +91,7 @@ def _disagreement(got: np.ndarray, expected: np.ndarray, rtol, atol):
     return bad, largest, relative
 
 
-class KernelChecker:
+class KernelCheckBase:
     """What the kernel checks of one component (one configuration) share.
 
     A mixin per group of kernels adds ``check_<group>``, which :meth:`run` calls.

@@ -25,7 +25,7 @@ from .kernel_inputs import _FILTER, _Own, _reads, _sequences, _Workspaces, add_f
 
 
 class ContextKernelChecks:
-    """Mixin of :class:`~formation.testing.kernel_checker.KernelChecker` for the groups whose
+    """Mixin of :class:`~formation.testing.kernel_checker.KernelCheckBase` for the groups whose
     kernels read a step context."""
 
     # -- terms ----------------------------------------------------------------------------

@@ -26,10 +26,10 @@ POINTS = 24
 
 
 class MotionKernelChecks:
-    """Mixin of :class:`~formation.testing.kernel_checker.KernelChecker` for the groups that
+    """Mixin of :class:`~formation.testing.kernel_checker.KernelCheckBase` for the groups that
     see no context."""
 
-    def packed_dims(self, obstacles, salt):
+    def packed_layouts(self, obstacles, salt):
         """``(dim, packed, rng)`` for every seed and dimension, ``where`` set for each
         (dimensions the component does not pack are skipped); ``obstacles`` in the layout,
         ``salt`` keeps each check's random numbers its own."""
@@ -43,7 +43,7 @@ class MotionKernelChecks:
 
     # -- dynamics ---------------------------------------------------------------------------
     def check_dynamics(self):
-        for dim, packed, rng in self.packed_dims(0, 2):
+        for dim, packed, rng in self.packed_layouts(0, 2):
             ctx = make_context(rng, dim=dim, obstacles=0, stage="observe")
             r, v = np.array(ctx.positions), np.array(ctx.velocities)
             tunes = self.tunables(rng, per_candidate=True)
@@ -71,7 +71,7 @@ class MotionKernelChecks:
 
     # -- limits --------------------------------------------------------------------------
     def check_limits(self):
-        for dim, packed, rng in self.packed_dims(0, 3):
+        for dim, packed, rng in self.packed_layouts(0, 3):
             ctx = make_context(rng, dim=dim, obstacles=0, stage="observe")
             tunes = self.tunables(rng, per_candidate=False)
             u = ctx.acceleration * rng.uniform(0.1, 4.0, (BATCH, AGENTS, 1))
@@ -102,7 +102,7 @@ class MotionKernelChecks:
 
     # -- obstacles -------------------------------------------------------------------------
     def check_obstacles(self):
-        for dim, packed, rng in self.packed_dims(1, 4):
+        for dim, packed, rng in self.packed_layouts(1, 4):
             tunes = self.tunables(rng, per_candidate=True)
             radius = [self.call("radius", packed.data, self.tune(tunes, b)) for b in range(BATCH)]
             self.compare("radius", np.array(radius, dtype=np.float64),

@@ -93,7 +93,7 @@ from typing import Mapping, Sequence
 from ..errors import PluginError
 from .classes import configurations, dims_of, resolve_group
 from .config import KERNEL_GROUPS
-from .kernel_checker import (_AXES, _SIGNATURES, KernelChecker, _disagreement,  # noqa: F401
+from .kernel_checker import (_AXES, _SIGNATURES, KernelCheckBase, _disagreement,  # noqa: F401
                              _overridden, _words)
 from .kernel_context_groups import ContextKernelChecks
 from .kernel_inputs import (_FILTER, _SEQUENCES, RANDOM_STEPS, _nan_min, _Own,  # noqa: F401
@@ -130,7 +130,7 @@ class KernelReport(ConformanceReport):
         return text + (f", {len(self.skipped)} skipped" if self.skipped else "")
 
 
-class _KernelChecker(ContextKernelChecks, MotionKernelChecks, KernelChecker):
+class _KernelChecker(ContextKernelChecks, MotionKernelChecks, KernelCheckBase):
     """Checks the kernels of one component (one configuration) in every context."""
 
 
