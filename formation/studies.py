@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 # the run records live in their own module; formation.studies.open_run etc. stay importable
-from .run_records import SUMMARY_FILES, RunError, RunRecord, _columns, _json, open_run  # noqa: F401
+from .run_records import SUMMARY_FILES, RunError, RunRecord, open_run  # noqa: F401
 
 
 @dataclass

@@ -13,16 +13,14 @@ from formation.fast import generate
 from formation.fast.compose import compose
 from formation.fast.splice import Phase, splice_calls
 
-CONTEXT = """@phase
-def _context(t, r):
+CONTEXT = """def _context(t, r):
     lod = 0.0
     for i in range(r.shape[0]):
         lod += r[i] * t + D3[0]   # r and t are the call's, D3 the loop's
     return lod, math.sqrt(lod)
 """
 
-CONTROL = """@phase
-def _control(mode, acc):
+CONTROL = """def _control(mode, acc):
     for i in range(acc.shape[0]):
         acc[i] = mode + i
 """

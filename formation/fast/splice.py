@@ -41,8 +41,7 @@ class Phase:
     Parameters
     ----------
     lines : list of str
-        The function's source lines: an optional decorator line, ``def name(...):`` on one
-        line, then the body.
+        The function's source lines: ``def name(...):`` on one line, then the body.
 
     Raises
     ------
@@ -51,7 +50,6 @@ class Phase:
     """
 
     def __init__(self, lines: list[str]):
-        lines = [line for line in lines if not line.startswith("@")]
         match = _DEF.match(lines[0])
         if match is None:
             raise ValueError(f"not a one-line def: {lines[0]!r}")

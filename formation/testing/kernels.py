@@ -93,12 +93,11 @@ from typing import Mapping, Sequence
 from ..errors import PluginError
 from .classes import configurations, dims_of, resolve_group
 from .config import KERNEL_GROUPS
-from .kernel_checker import (_AXES, _SIGNATURES, KernelCheckBase, _disagreement,  # noqa: F401
-                             _overridden, _words)
+from .kernel_checker import KernelCheckBase
 from .kernel_context_groups import ContextKernelChecks
-from .kernel_inputs import (_FILTER, _SEQUENCES, RANDOM_STEPS, _nan_min, _Own,  # noqa: F401
-                            _reads, _row, _sequences, _Workspaces, add_filter_record,
-                            closest_pair_distance, min_clearance)
+# what a kernel reads, as the loop computes it, importable from here as before the split
+from .kernel_inputs import (RANDOM_STEPS, add_filter_record, closest_pair_distance,  # noqa: F401
+                            min_clearance)
 from .kernel_motion import DYNAMICS_STEPS, POINTS, MotionKernelChecks  # noqa: F401
 from .report import ConformanceReport
 
