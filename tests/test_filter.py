@@ -211,7 +211,7 @@ def test_the_compiled_loop_is_keyed_on_filter_qp_too():
     generated loop's digest (every file beside a kernel module is part of it)."""
     from pathlib import Path
 
-    from formation.fast.generate import _sources
+    from formation.fast.loopfile import _sources
 
     files = _sources(["formation.plugins.filter_kernels"])
     assert Path(fq.__file__).resolve() in {f.resolve() for f in files}

@@ -12,8 +12,10 @@ Layout
 ------
 ``compose``       a model -> slots: every component with its kernels and packed numbers
                   (through the public contract; this package names no plug-in)
-``generate``      a composition -> the source of its step loop, written to a
-                  content-addressed file in the user's cache and imported
+``generate``      a composition -> the source of its step loop (``splice`` pastes its
+                  phases into it)
+``loopfile``      that source written to a content-addressed file in the user's cache,
+                  imported; the lock of a first compile
 ``atomics``       what every generated loop imports: options, the atomic counter, helpers
 ``drivers``       a batch through the generated drivers; :func:`run`, :func:`warmup`
 ``compile_note``  tells :mod:`formation.notices` when a first run compiles a loop

@@ -19,7 +19,7 @@ import numpy as np
 from ..engine import CandidateParams, Model, Outcome
 from ..kernels.jit import numba
 from ..kernels.npmath import power_loop
-from . import generate
+from . import generate, loopfile
 from .atomics import scalar_loops
 from .compose import compose, gains_table, initial_states, layout_of, tune_table
 
@@ -42,7 +42,7 @@ def loop_for(model: Model):
     if problems:
         raise ValueError("the fast engine cannot run this model: " + "; ".join(problems)
                          + " (use engine='numpy')")
-    return generate.loop_module(slots, model.order, layout_of(model).dim), slots
+    return loopfile.loop_module(slots, model.order, layout_of(model).dim), slots
 
 
 def arguments(model: Model, slots, params: CandidateParams) -> tuple:
@@ -117,7 +117,7 @@ def _no_steps(args: tuple) -> tuple:
 def _first_call(module, args: tuple, out_values, out_ints) -> None:
     """Compile ``module``'s driver or load it from numba's cache, one process at a time,
     by a run of zero steps."""
-    with generate.locked(module.LOCK), scalar_loops():
+    with loopfile.locked(module.LOCK), scalar_loops():
         _drive(module, _no_steps(args), 1, out_values, out_ints)
 
 
