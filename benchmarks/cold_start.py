@@ -9,7 +9,8 @@ first commands after installing:
 * ``formation simulate paper``, cold: a batch this small runs on numpy while
   the step loop is not compiled (``backends.SMALL_BATCH``), so it compiles
   nothing;
-* ``formation reproduce``, cold: compiles the paper's step loop (one driver);
+* ``formation reproduce``, cold: compiles the paper's driver and step loop (the
+  step loop in a second process meanwhile, :mod:`formation.fast.aside`);
   README's first command;
 * ``formation reproduce --out DIR``, cold: the same loop, then the figures and
   the recorded runs behind them;

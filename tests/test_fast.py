@@ -462,3 +462,21 @@ def test_loop_vectorizer_is_off_only_while_a_loop_compiles():
             assert global_compiler_lock.is_locked()     # no other thread compiles meanwhile
             raise RuntimeError("compile failed")
     assert numba.config.LOOP_VECTORIZE == before
+
+
+def test_the_step_loop_compiles_in_a_second_process(paper, tmp_path):
+    """The helper process of a first compile (formation.fast.aside) imports the generated
+    module and builds its step loop (here: loads it from the cache this session filled); a
+    helper that cannot import its file fails without raising here (the loop then compiles
+    in this process)."""
+    from formation.fast import aside, drivers
+
+    module, _ = drivers.loop_for(paper.model)
+    fast.warmup(paper.model)
+    helper = aside.start(module)
+    aside.finish(helper)
+    assert helper.returncode == 0
+    broken = aside.start(type("Module", (), {"__file__": str(tmp_path / "loop_missing.py")}))
+    aside.finish(broken)
+    assert broken.returncode != 0
+    assert module.step_address() != 0

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from formation import bundled_names, load_scenario
-from formation.fast import generate
+from formation.fast import frame, generate
 from formation.fast.compose import compose
 from formation.fast.splice import Phase, splice_calls
 
@@ -134,8 +134,9 @@ def test_every_generated_loop_binds_only_its_own_names_and_prefixed_locals(name,
     assert not re.search(r"\b_(context|select|control|propagate|observe)\(", text)
     template = generate._RUN_HEAD + (generate._RUN_PAPER if order == "paper"
                                      else generate._RUN_STANDARD)
-    filled = template.format(order=order, F_DT=0, I_STEPS=0, views="", flt="", flt0="",
-                             flt1="", advance_flt="")
+    frame_lines = "\n".join(frame.read(bool(generate._flt(slots))))
+    filled = template.format(order=order, F_DT=0, I_STEPS=0, REASON=0, frame=frame_lines,
+                             views="", flt="", flt0="", flt1="", advance_flt="")
     own = _bound(ast.parse(filled.strip()))
     views = re.compile(r"^[DTSW]\d+$")
     spliced = re.compile(r"^(context|select|control|propagate|observe)\d+_\w+$")

@@ -18,6 +18,8 @@ Layout
                   imported; the lock of a first compile
 ``atomics``       what every generated loop imports: options, the atomic counter, helpers
 ``drivers``       a batch through the generated drivers; :func:`run`, :func:`warmup`
+``frame``         how the driver hands a candidate's arrays to the step loop
+``aside``         a first compile's step loop, built in a second process meanwhile
 ``compile_note``  tells :mod:`formation.notices` when a first run compiles a loop
 
 Design
@@ -35,7 +37,9 @@ Design
   compiles across processes.
 * Every kernel is inlined into the step loop, which runs without numba's
   reference counting (a call passing a dozen arrays costs 30-40 ns, a
-  step about 300 ns).
+  step about 300 ns). The step loop is compiled apart from the driver that
+  calls it once per candidate, so that a first compile builds both at once
+  in two processes.
 * Candidates are simulated independently, each from its first step to its
   own stop, by one thread or by ``threads`` workers taking candidates from
   an atomic counter; results do not depend on the thread count.

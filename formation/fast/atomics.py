@@ -13,8 +13,9 @@ import numpy as np
 from ..kernels.jit import DRIVER, INLINE, ONE_RUN, STEP, cgutils, compiled, intrinsic
 from ..kernels.jit import njit, types
 
-__all__ = ["DRIVER_CACHED", "INLINE", "ONE_RUN", "STEP", "compiled", "ONE_RUN_INLINE",
-           "scalar_loops", "fetch_add", "zeros", "zeros_bool", "zeros_int", "advance", "advance_rows",
+__all__ = ["DRIVER_CACHED", "INLINE", "ONE_RUN", "STEP", "STEP_CALLBACK", "STEP_SIGNATURE",
+           "compiled", "ONE_RUN_INLINE", "scalar_loops", "fetch_add", "view", "frame_view",
+           "call_step", "put", "zeros", "zeros_bool", "zeros_int", "advance", "advance_rows",
            "power_workspace", "njit"]
 
 #: one candidate's run (allocates its buffers), inlined into the drivers: numba optimises
@@ -24,6 +25,10 @@ ONE_RUN_INLINE = {**ONE_RUN, "inline": "always"}
 #: the driver (and everything it calls) goes to numba's disk cache; it releases the GIL, so
 #: that threads run it at once (one compiled driver serves one thread or many)
 DRIVER_CACHED = {**DRIVER, "cache": True}
+#: the step loop, a C callback of the frame's address (:mod:`formation.fast.frame`) that
+#: returns the observed steps; cached on disk, without reference counting
+STEP_CALLBACK = {**STEP, "cache": True}
+STEP_SIGNATURE = types.int64(types.CPointer(types.int64)) if types is not None else None
 
 
 @contextmanager
@@ -65,6 +70,69 @@ def fetch_add(typingctx, array, index, value):
         return builder.atomic_rmw("add", pointer, args[2], "seq_cst")
 
     return sig, codegen
+
+
+@intrinsic
+def view(typingctx, address, shape, dtype):
+    """A C-contiguous array of ``dtype`` and ``shape`` (a tuple) over the memory at ``address``
+    (int64), owned by someone else: the step loop's view of an array of the frame."""
+    ndim = len(shape)
+    array_type = types.Array(dtype.dtype, ndim, "C")
+
+    def codegen(context, builder, signature, args):
+        array = context.make_array(array_type)(context, builder)
+        item = context.get_data_type(array_type.dtype)
+        itemsize = context.get_constant(types.intp, context.get_abi_sizeof(item))
+        dims = cgutils.unpack_tuple(builder, args[1], ndim)
+        strides, stride = [], itemsize
+        for dim in reversed(dims):
+            strides.insert(0, stride)
+            stride = builder.mul(stride, dim)
+        context.populate_array(array, data=builder.inttoptr(args[0], item.as_pointer()),
+                               shape=dims, strides=strides, itemsize=itemsize, meminfo=None)
+        return array._getvalue()
+
+    return array_type(address, shape, dtype), codegen
+
+
+@intrinsic
+def frame_view(typingctx, pointer, n):
+    """The frame (int64, ``n``) at ``pointer``, as the step loop receives it."""
+    array_type = types.Array(types.int64, 1, "C")
+
+    def codegen(context, builder, signature, args):
+        array = context.make_array(array_type)(context, builder)
+        eight = context.get_constant(types.intp, 8)
+        context.populate_array(array, data=args[0], shape=[args[1]], strides=[eight],
+                               itemsize=eight, meminfo=None)
+        return array._getvalue()
+
+    return array_type(pointer, n), codegen
+
+
+@intrinsic
+def call_step(typingctx, address, frame):
+    """Call the step loop compiled at ``address`` (int64) on ``frame`` (int64 array); its
+    observed steps."""
+    from llvmlite import ir
+
+    sig = types.int64(types.int64, frame)
+
+    def codegen(context, builder, signature, args):
+        function = ir.FunctionType(ir.IntType(64), [ir.IntType(64).as_pointer()])
+        pointer = builder.inttoptr(args[0], function.as_pointer())
+        data = context.make_array(signature.args[1])(context, builder, args[1]).data
+        return builder.call(pointer, [data])
+
+    return sig, codegen
+
+
+@compiled(ONE_RUN_INLINE)
+def put(frame, at, array):
+    """``array``'s address and shape into ``frame[at:at + 4]`` (``array`` C-contiguous)."""
+    frame[at] = array.ctypes.data
+    for d in range(array.ndim):
+        frame[at + 1 + d] = array.shape[d]
 
 
 @compiled(INLINE)

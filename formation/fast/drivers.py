@@ -19,8 +19,9 @@ import numpy as np
 from ..engine import CandidateParams, Model, Outcome
 from ..kernels.jit import numba
 from ..kernels.npmath import power_loop
-from . import generate, loopfile
+from . import aside, generate, loopfile
 from .atomics import scalar_loops
+from .compile_note import will_compile
 from .compose import compose, gains_table, initial_states, layout_of, tune_table
 
 
@@ -103,22 +104,24 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
     workers = min(threads, batch)
     if not module.run_batch.signatures:
         _first_call(module, args, out_values, out_ints)
+    args[4][generate.I_STEP_LOOP] = module.step_address()
     _drive(module, args, workers, out_values, out_ints)
     return _outcome(model, out_values, out_ints)
 
 
-def _no_steps(args: tuple) -> tuple:
-    """The drivers' arguments with a horizon of zero steps (compiles without simulating)."""
-    ipar = args[4].copy()
-    ipar[generate.I_STEPS] = 0
-    return (*args[:4], ipar, *args[5:])
-
-
 def _first_call(module, args: tuple, out_values, out_ints) -> None:
-    """Compile ``module``'s driver or load it from numba's cache, one process at a time,
-    by a run of zero steps."""
+    """Compile ``module``'s driver and step loop or load them from numba's cache, one process
+    at a time; on a first compile the step loop compiles in a second process meanwhile
+    (:mod:`formation.fast.aside`)."""
+    counter = np.zeros(1, dtype=np.int64)
+    signature = tuple(numba.typeof(a) for a in (counter, *args, out_values, out_ints))
     with loopfile.locked(module.LOCK), scalar_loops():
-        _drive(module, _no_steps(args), 1, out_values, out_ints)
+        helper = aside.start(module) if will_compile([module.run_batch]) else None
+        try:
+            module.run_batch.compile(signature)
+        finally:
+            aside.finish(helper)
+        module.step_address()
 
 
 def _drive(module, args: tuple, workers: int, out_values, out_ints) -> None:

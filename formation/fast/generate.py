@@ -9,21 +9,24 @@ a content-addressed file and imports it.
 The generated module defines ``run_batch`` (the driver, see
 :mod:`formation.fast.drivers`: one call, or one per thread) over
 ``simulate_one``, one candidate from its first step to its stop, as the
-numpy engine runs it.
+numpy engine runs it; ``simulate_one`` calls the step loop ``_run``, a C
+callback compiled apart (``step_address``), on a frame of the candidate's
+arrays (:mod:`formation.fast.frame`).
 """
 
 from __future__ import annotations
 
 import re
 
+from . import frame
 from .compose import Slot
 from .splice import Phase, splice_calls
 
 #: slots of the scalar arrays passed to every generated loop
 F_DT, F_CAP = 0, 1
 N_F = 2
-I_STEPS, I_HAS_CAP, I_POW_LOOP = 0, 1, 2
-N_I = 3
+I_STEPS, I_HAS_CAP, I_POW_LOOP, I_STEP_LOOP = 0, 1, 2, 3
+N_I = 4
 O_SETTLED, O_REASON, O_STEPS = 0, 1, 2
 
 # -- the source ---------------------------------------------------------------------
@@ -62,8 +65,7 @@ def _imports(slots: list[Slot]) -> tuple[list[str], dict]:
 #: what the step loop receives of the slots: their numbers, this candidate's tunables,
 #: state and scratch, each concatenated over the slots, and the offsets of slot k's part in
 #: ``offs[:, k:k + 2]`` (rows: data, tunables, state, scratch). Four flat arrays keep the
-#: loop's signature short; the loop cuts each slot's views once per candidate.
-_SLOT_ARGS = ", data, tune, state_all, scratch_all, offs"
+#: frame short; the loop cuts each slot's views once per candidate.
 _ROWS = (("D", "data"), ("T", "tune"), ("S", "state_all"), ("W", "scratch_all"))
 
 
@@ -78,7 +80,7 @@ _VIEW = re.compile(r"^    ([DTSW]\d+) = \w+\[offs\[")
 
 def _drop_unused_views(text: str) -> str:
     """Each function's slot views that nothing in the function reads (less to compile)."""
-    blocks = re.split(r"(?m)^(?=@compiled)", text)
+    blocks = re.split(r"(?m)^(?=@compiled|def )", text)
     kept = []
     for block in blocks:
         lines = block.split("\n")
@@ -246,14 +248,15 @@ def _observe(slots, local) -> list[Phase]:
 
 
 _RUN_HEAD = '''
-@compiled(STEP)
-def _run(gains_b, fpar, ipar, state, sat, leader, od, odir, radii, passed, pw, sw{flt}, data,
-         tune, state_all, scratch_all, offs):
-    """The step loop in the {order} order; returns (observed steps, failed check or -1).
+def _run(frame_pointer):
+    """The step loop in the {order} order over the arrays of the frame at ``frame_pointer``
+    (:mod:`formation.fast.frame`); returns the observed steps, and writes the failed check
+    (or -1) to the frame.
 
     ``state`` (6, A, D): positions, velocities, commands at step k, then at
     k+1; ``sat`` (2, A) and ``leader`` (4, D) likewise.
     """
+{frame}
 {views}
     r, v, a, r_nxt, v_nxt = state[0], state[1], state[2], state[3], state[4]
     rl, vl, rl_nxt, vl_nxt = leader[0], leader[1], leader[2], leader[3]
@@ -276,11 +279,13 @@ _RUN_PAPER = '''        _propagate(dt, r, v, a, r_nxt, v_nxt)
         reason, stop = _observe(t, dt, mode, lp, lod, closest, clearance, r, v, rl, vl, a,
                                 sat[0], od, odir, radii, pw, sw, fpar, ipar{flt0})
         if stop:
-            return step + 1, reason
+            frame[{REASON}] = reason
+            return step + 1
         _advance(state, sat, leader, True){advance_flt}
         lod, lp, closest, clearance = lod_nxt, lp_nxt, closest_nxt, clearance_nxt
         t = t_nxt
-    return ipar[{I_STEPS}], -1
+    frame[{REASON}] = -1
+    return ipar[{I_STEPS}]
 '''
 
 #: standard order, step k: (unless k = 0) propagate k-1 -> k with u_{k-1}; choose the mode
@@ -297,8 +302,10 @@ _RUN_STANDARD = '''        if step > 0:
         reason, stop = _observe(t, dt, mode, lp, lod, closest, clearance, r, v, rl, vl, a,
                                 sat[0], od, odir, radii, pw, sw, fpar, ipar{flt0})
         if stop:
-            return step + 1, reason
-    return ipar[{I_STEPS}], -1
+            frame[{REASON}] = reason
+            return step + 1
+    frame[{REASON}] = -1
+    return ipar[{I_STEPS}]
 '''
 
 
@@ -335,10 +342,12 @@ def _simulate_one(slots, local, dim) -> list[str]:
     obstacles = [k for k, s in enumerate(slots) if s.role == "obstacle"]
     for o, k in enumerate(obstacles):
         out.append(f"    radii[{o}] = {local[k, 'radius']}(D{k}, T{k})")
+    has = bool(_flt(slots))
     out += [f"    pw = _power_workspace(ipar[{I_POW_LOOP}], n_agents * max(n_obs, n_agents))",
             "    sw = (_zeros_int(3 * 64).reshape((3, 64)), _zeros(64))",
-            f"    steps, reason = _run(gains[b], fpar, ipar, state, sat, leader, od, odir, radii, "
-            f"passed, pw, sw{_flt(slots)}{_SLOT_ARGS})"]
+            *frame.fill(has),
+            f"    steps = _call_step(ipar[{I_STEP_LOOP}], frame)",
+            f"    reason = frame[{frame.reason_slot(has)}]"]
     settling = next(k for k, s in enumerate(slots) if s.role == "settling")
     metrics = [k for k, s in enumerate(slots) if s.role == "metric"]
     out += [f"    settled = {local[settling, 'done']}(D{settling}, T{settling}, S{settling}) "
@@ -378,12 +387,28 @@ import math
 
 import numpy as np
 
-from formation.fast.atomics import (DRIVER_CACHED, ONE_RUN_INLINE, STEP,
-                                    advance as _advance, advance_rows as _advance_rows,
-                                    compiled, fetch_add,
-                                    power_workspace as _power_workspace, zeros as _zeros,
-                                    zeros_bool as _zeros_bool, zeros_int as _zeros_int)
+from formation.fast.atomics import (DRIVER_CACHED, ONE_RUN_INLINE, STEP_CALLBACK,
+                                    STEP_SIGNATURE, advance as _advance,
+                                    advance_rows as _advance_rows, call_step as _call_step,
+                                    compiled, fetch_add, frame_view as _frame_view,
+                                    power_workspace as _power_workspace, put as _put,
+                                    view as _view, zeros as _zeros, zeros_bool as _zeros_bool,
+                                    zeros_int as _zeros_int)
 from formation.kernels.npmath import nan_min
+'''
+
+_STEP_ADDRESS = '''
+_STEP = []
+
+
+def step_address():
+    """The address of the compiled step loop ``_run``: loaded from numba's disk cache, else
+    compiled (:mod:`formation.fast.aside` compiles it in a second process meanwhile)."""
+    if not _STEP:
+        from numba import cfunc
+
+        _STEP.append(cfunc(STEP_SIGNATURE, **STEP_CALLBACK)(_run))
+    return _STEP[0].address
 '''
 
 
@@ -403,8 +428,11 @@ def source(slots: list[Slot], order: str, dim: int) -> str:
                  flt1=", flt[1]" if has else "",
                  advance_flt="\n        _advance_rows(flt)" if has else "")
     run = (_RUN_HEAD + body).format(order=order, F_DT=F_DT, I_STEPS=I_STEPS,
+                                    REASON=frame.reason_slot(has),
+                                    frame="\n".join(frame.read(has)),
                                     views="\n".join(_slices(range(len(slots)))), **calls)
     parts.append(splice_calls(run, {p.name: p for p in phases}))
     parts += [""] + _simulate_one(slots, local, dim)
     parts.append(_DRIVERS)
+    parts.append(_STEP_ADDRESS)
     return _drop_unused_views("\n".join(parts))

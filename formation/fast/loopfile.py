@@ -107,14 +107,23 @@ def loop_module(slots: list[Slot], order: str, dim: int):
             partial = path.with_suffix(f".{os.getpid()}.tmp")
             partial.write_text(text)
             os.replace(partial, path)
+    module = import_file(path)
+    _MODULES[key] = module
+    _BY_COMPOSITION[composition] = module
+    return module
+
+
+def import_file(path) -> object:
+    """The generated module at ``path`` (``loop_KEY.py``), imported as ``formation_loop_KEY``;
+    ``module.LOCK`` is the path of its lock file."""
+    path = Path(path)
+    key = path.stem.removeprefix("loop_")
     name = f"formation_loop_{key}"
     spec = importlib.util.spec_from_file_location(name, path)
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module
     spec.loader.exec_module(module)
-    module.LOCK = directory / f"loop_{key}.lock"
-    _MODULES[key] = module
-    _BY_COMPOSITION[composition] = module
+    module.LOCK = path.with_name(f"loop_{key}.lock")
     return module
 
 

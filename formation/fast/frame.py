@@ -1,0 +1,86 @@
+"""The frame: how the driver hands one candidate's arrays to the step loop.
+
+The step loop is compiled apart from the driver, as a C callback
+(``step_address`` in every generated module), so that a first compile can
+build the two at once, in two processes (:mod:`formation.fast.aside`). The
+driver cannot pass numba arrays to it; it writes each array's address and
+shape into one int64 array, the frame, and calls the loop's address with
+the frame's (:func:`formation.fast.atomics.call_step`, once per candidate).
+The loop makes views of the same memory (:func:`formation.fast.atomics.view`),
+C-contiguous arrays of the same types, so its code and its numbers are
+those of a loop that took the arrays themselves.
+
+Each array has a row of :data:`ROW` int64: its address, then its shape (up
+to three dimensions). After the rows: the power loop's address (the first
+item of the power workspace) and the failed check the loop returns.
+"""
+
+from __future__ import annotations
+
+#: int64 per array in the frame: address, shape[0], shape[1], shape[2]
+ROW = 4
+
+#: the step loop's arrays in the order of their rows: (name in the loop, dimensions, dtype,
+#: the driver's expression for it)
+ARRAYS = (
+    ("gains_b", 2, "float64", "gains[b]"),
+    ("fpar", 1, "float64", "fpar"),
+    ("ipar", 1, "int64", "ipar"),
+    ("state", 3, "float64", "state"),
+    ("sat", 2, "bool_", "sat"),
+    ("leader", 2, "float64", "leader"),
+    ("od", 2, "float64", "od"),
+    ("odir", 3, "float64", "odir"),
+    ("radii", 1, "float64", "radii"),
+    ("passed", 1, "bool_", "passed"),
+    ("power_work", 1, "float64", "pw[1]"),
+    ("power_call", 1, "int64", "pw[2]"),
+    ("sum_stack", 2, "int64", "sw[0]"),
+    ("sum_left", 1, "float64", "sw[1]"),
+    ("data", 1, "float64", "data"),
+    ("tune", 1, "float64", "tune"),
+    ("state_all", 1, "float64", "state_all"),
+    ("scratch_all", 1, "float64", "scratch_all"),
+    ("offs", 2, "int64", "offs"),
+)
+#: the safety filter's record (2, 4, A), in compositions with a filter
+FILTER = ("flt", 3, "float64", "flt")
+
+
+def arrays(has_filter: bool) -> tuple:
+    """The rows of a composition's frame."""
+    return ARRAYS + ((FILTER,) if has_filter else ())
+
+
+def size(has_filter: bool) -> int:
+    """int64 in the frame: the rows, the power loop, the failed check."""
+    return ROW * len(arrays(has_filter)) + 2
+
+
+def power_loop_slot(has_filter: bool) -> int:
+    return ROW * len(arrays(has_filter))
+
+
+def reason_slot(has_filter: bool) -> int:
+    return ROW * len(arrays(has_filter)) + 1
+
+
+def fill(has_filter: bool, indent: str = "    ") -> list[str]:
+    """The driver's lines writing the frame (``frame``, int64) of candidate ``b``."""
+    lines = [f"{indent}frame = _zeros_int({size(has_filter)})"]
+    for row, (_, _, _, expression) in enumerate(arrays(has_filter)):
+        lines.append(f"{indent}_put(frame, {row * ROW}, {expression})")
+    lines.append(f"{indent}frame[{power_loop_slot(has_filter)}] = pw[0]")
+    return lines
+
+
+def read(has_filter: bool, indent: str = "    ") -> list[str]:
+    """The step loop's lines making its arrays (and ``pw``, ``sw``) from ``frame``."""
+    lines = [f"{indent}frame = _frame_view(frame_pointer, {size(has_filter)})"]
+    for row, (name, dims, dtype, _) in enumerate(arrays(has_filter)):
+        at = row * ROW
+        shape = ", ".join(f"frame[{at + 1 + d}]" for d in range(dims))
+        lines.append(f"{indent}{name} = _view(frame[{at}], ({shape},), np.{dtype})")
+    lines += [f"{indent}pw = (frame[{power_loop_slot(has_filter)}], power_work, power_call)",
+              f"{indent}sw = (sum_stack, sum_left)"]
+    return lines
