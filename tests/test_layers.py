@@ -41,7 +41,8 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("execution", ("backends", "executors")),
     ("api", ("api", "draws", "robust_problem", "problem", "records", "rundir", "study", "front",
              "pareto_extremes", "pareto_refine", "pareto_seeds", "pareto_study", "analysis", "figures", "plotting",
-             "plot_robust", "run_records", "run_report", "studies", "testing", "__init__")),
+             "plot_robust", "run_records", "run_report", "stability_study", "studies", "testing",
+             "__init__")),
     ("plugins", ("plugins",)),
     ("cli", ("cli",)),
 ]

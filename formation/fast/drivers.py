@@ -64,8 +64,9 @@ def arguments(model: Model, slots, params: CandidateParams) -> tuple:
     offs[:, 1:] = np.cumsum(np.array(counts, dtype=np.int64).reshape(4, len(slots)), axis=1)
     data = np.ascontiguousarray(np.concatenate([s.packed.data for s in slots]), dtype=np.float64)
     tune = np.ascontiguousarray(np.concatenate(tunes, axis=1), dtype=np.float64)
-    return (positions, velocities, gains_table(model, slots, params), fpar, ipar, offs, data,
-            tune)
+    # the step loop views what the frame points to as C-contiguous (formation.fast.frame)
+    gains = np.ascontiguousarray(gains_table(model, slots, params), dtype=np.float64)
+    return positions, velocities, gains, fpar, ipar, offs, data, tune
 
 
 def run(model: Model, params: CandidateParams, threads: int | None = None) -> Outcome:

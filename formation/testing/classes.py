@@ -17,6 +17,13 @@ def _interfaces() -> dict[str, type]:
     return {**INTERFACES, OPTIMISERS: Optimiser}
 
 
+def default_registry():
+    """The installed plug-ins' registry (what the kits check when given none)."""
+    from ..registry import registry
+
+    return registry()
+
+
 def resolve_group(cls: type, group: str | None) -> str:
     """The group ``cls`` is checked as: ``group`` if given (and matching), else its interface's."""
     interfaces = _interfaces()

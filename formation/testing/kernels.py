@@ -91,7 +91,7 @@ from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
 from ..errors import PluginError
-from .classes import configurations, dims_of, resolve_group
+from .classes import configurations, default_registry, dims_of, resolve_group
 from .config import KERNEL_GROUPS
 from .kernel_checker import KernelCheckBase
 from .kernel_context_groups import ContextKernelChecks
@@ -217,7 +217,7 @@ def registered_kernel_plugins(group: str | None = None, registry=None) -> list[t
     """(group, name) of every registered plug-in of a kernel-checked group that declares kernels."""
     from .suite import registered_plugins
 
-    registry = registry or _default_registry()
+    registry = registry or default_registry()
     groups = [group] if group is not None else list(KERNEL_GROUPS)
     out = []
     for g, n in registered_plugins(None, registry, exclude=()):
@@ -246,7 +246,7 @@ def check_registered_kernels(group: str | None = None, name: str | None = None, 
     -------
     dict of (group, name) to KernelReport
     """
-    registry = registry or _default_registry()
+    registry = registry or default_registry()
     targets = registered_kernel_plugins(group, registry)
     if name is not None:
         targets = [(g, n) for g, n in targets if n == name]
@@ -266,9 +266,3 @@ def check_registered_kernels(group: str | None = None, name: str | None = None, 
         raise AssertionError(f"{len(failures)} of {len(targets)} plug-in(s) have kernels that "
                              "disagree with their numpy methods:\n" + "\n".join(failures))
     return reports
-
-
-def _default_registry():
-    from ..registry import registry
-
-    return registry()

@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import PluginError
 from .checker import Checker
-from .classes import check_class, configurations, dims_of, resolve_group
+from .classes import check_class, configurations, default_registry, dims_of, resolve_group
 from .config import OPTIMISERS
 from .motion import MotionChecks
 from .optimisers import BUDGET, OptimiserChecks
@@ -105,7 +105,7 @@ def registered_plugins(group: str | None = None, registry=None,
         optimisers, whose checks run optimisations (``exclude=()`` includes
         them, ``group="optimisers"`` checks only them).
     """
-    registry = registry or _default_registry()
+    registry = registry or default_registry()
     if group is not None:
         groups = [group]
     else:
@@ -132,7 +132,7 @@ def check_registered(group: str | None = None, name: str | None = None, *, regis
     AssertionError
         Listing every failing plug-in with its distribution and message.
     """
-    registry = registry or _default_registry()
+    registry = registry or default_registry()
     targets = registered_plugins(group, registry, exclude)
     if name is not None:
         targets = [(g, n) for g, n in targets if n == name]
@@ -151,9 +151,3 @@ def check_registered(group: str | None = None, name: str | None = None, *, regis
         raise AssertionError(f"{len(failures)} of {len(targets)} plug-in(s) fail the conformance "
                              "suite:\n" + "\n".join(failures))
     return reports
-
-
-def _default_registry():
-    from ..registry import registry
-
-    return registry()
