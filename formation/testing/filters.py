@@ -44,6 +44,7 @@ import numpy as np
 
 from ..interfaces import SafetyFilter
 from .arrays import copy_tree, freeze_tree
+from .classes import default_registry
 from .config import DT
 from .contexts import clone_ctx, make_context, make_crowded_context, slice_ctx, snapshot_ctx
 from .report import ConformanceReport
@@ -231,6 +232,7 @@ def _check_kernel(cls, instance, kwargs, ctx, nominal, tune, expected, where, re
 
     from ..kernels import FilterKernels, Layout, NoKernel, resolve
     from ..kernels.npmath import nan_min
+    from .kernel_checker import _disagreement
     from .kernel_inputs import _Own, _reads, _Workspaces
 
     batch, agents, dim = ctx.positions.shape
@@ -259,15 +261,11 @@ def _check_kernel(cls, instance, kwargs, ctx, nominal, tune, expected, where, re
             lowest_all = lowest if i == 0 else nan_min(lowest_all, lowest)
             for name, value, want in (("filtered command", got, filtered[b, i]),
                                       ("infeasibility", infeasible, infeasibility[b, i])):
-                same = (np.array_equal(value, want, equal_nan=True) if rtol is None
-                        else np.allclose(value, want, rtol=rtol, atol=0.0, equal_nan=True))
-                if not same:
+                if _disagreement(value, want, rtol, 0.0) is not None:
                     raise _fail(cls, kwargs, where, f"kernel {spec.apply} gives candidate {b}, "
                                 f"agent {i} the {name} {value!r}; filter() gives {want!r}")
         want = barrier[b] if agents else math.inf
-        same = (lowest_all == want or (lowest_all != lowest_all and want != want)
-                or (rtol is not None and math.isclose(lowest_all, want, rel_tol=rtol)))
-        if not same:
+        if _disagreement(lowest_all, want, rtol, 0.0) is not None:
             raise _fail(cls, kwargs, where, f"kernel {spec.apply}: the lowest barrier of "
                         f"candidate {b} over its agents is {lowest_all!r}; filter() gives {want!r}")
     report.checks.append(f"kernel equals filter() [{where}]")
@@ -278,10 +276,7 @@ def check_filters(name: str | None = None, *, registry=None, seed: int = 0) -> d
 
     Returns ``{name: ConformanceReport}``; raises AssertionError listing every failure.
     """
-    if registry is None:
-        from ..registry import registry as default
-
-        registry = default()
+    registry = registry or default_registry()
     names = [n for n in registry.names(FILTERS) if name is None or n == name]
     if name is not None and not names:
         raise AssertionError(f"no filter named {name!r} is registered")
