@@ -480,3 +480,25 @@ def test_the_step_loop_compiles_in_a_second_process(paper, tmp_path):
     aside.finish(broken)
     assert broken.returncode != 0
     assert module.step_address() != 0
+
+
+def test_a_filled_cache_loads_both_parts_and_starts_no_helper(paper):
+    """From a filled cache a new process loads the driver and the step loop (no compile)
+    and starts no second process."""
+    import subprocess
+    import sys
+
+    fast.warmup(paper.model)              # the cache is filled by now
+    code = ("import formation\n"
+            "from formation import fast\n"
+            "from formation.fast import aside, drivers\n"
+            "def refuse(module):\n"
+            "    raise AssertionError('a helper process was started')\n"
+            "aside.start = refuse\n"
+            "model = formation.load_scenario('paper').model\n"
+            "fast.warmup(model)\n"
+            "module, _ = drivers.loop_for(drivers._one_start(model))\n"
+            "print(module._STEP[0].cache_hits, sum(module.run_batch.stats.cache_hits.values()))\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.split() == ["1", "1"]

@@ -10,30 +10,48 @@ on another core, and the process that needs the loop compiles the driver
 meanwhile, waits, and loads the step loop from the cache. If the second
 process fails (or cannot start), the step loop compiles here, as it would
 without it; the code and the numbers are the same either way.
-
-This module holds no kernel: editing it does not recompile them.
 """
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
+#: seconds to wait for the helper before compiling here instead (a first compile takes 10-20)
+TIMEOUT = 600
+
 
 def start(module) -> subprocess.Popen | None:
-    """Compile ``module``'s step loop in a second process (``None`` if it cannot start)."""
+    """Compile ``module``'s step loop in a second process (``None`` if it cannot start).
+
+    The helper imports the kernels from this process's search path (``-P``:
+    not from its working directory), so that it compiles the same code.
+    """
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in sys.path if p)}
     try:
-        return subprocess.Popen([sys.executable, "-m", __name__, module.__file__],
+        return subprocess.Popen([sys.executable, "-P", "-m", __name__, module.__file__],
                                 stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
-                                stderr=subprocess.DEVNULL)
+                                stderr=subprocess.DEVNULL, env=env)
     except OSError:
         return None
 
 
-def finish(process: subprocess.Popen | None) -> None:
-    """Wait for :func:`start`'s process (its failure only means the loop compiles here)."""
-    if process is not None:
+def finish(process: subprocess.Popen | None) -> bool:
+    """Wait for :func:`start`'s process; whether it compiled the loop. One that fails, or
+    runs past :data:`TIMEOUT`, or is interrupted, is stopped: the loop then compiles here."""
+    if process is None:
+        return False
+    try:
+        return process.wait(timeout=TIMEOUT) == 0
+    except subprocess.TimeoutExpired:
+        process.kill()
         process.wait()
+        return False
+    except BaseException:          # interrupted: stop the helper too
+        process.kill()
+        process.wait()
+        raise
 
 
 def main(path: str) -> int:

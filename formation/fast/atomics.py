@@ -111,12 +111,19 @@ def frame_view(typingctx, pointer, n):
 
 
 @intrinsic
-def call_step(typingctx, address, frame):
+def call_step(typingctx, address, frame, owners):
     """Call the step loop compiled at ``address`` (int64) on ``frame`` (int64 array); its
-    observed steps."""
+    observed steps.
+
+    ``owners``, not read: a tuple of the arrays the frame points into. numba
+    may free a variable after its last use (``numba.core.postproc``), so an
+    array whose last use is writing its address into the frame could be
+    freed before the loop runs; passed here, every one lives until the call
+    returns.
+    """
     from llvmlite import ir
 
-    sig = types.int64(types.int64, frame)
+    sig = types.int64(types.int64, frame, owners)
 
     def codegen(context, builder, signature, args):
         function = ir.FunctionType(ir.IntType(64), [ir.IntType(64).as_pointer()])
@@ -129,7 +136,10 @@ def call_step(typingctx, address, frame):
 
 @compiled(ONE_RUN_INLINE)
 def put(frame, at, array):
-    """``array``'s address and shape into ``frame[at:at + 4]`` (``array`` C-contiguous)."""
+    """``array``'s address and shape into ``frame[at:at + 4]``; the loop views it as
+    C-contiguous, so any other array is refused."""
+    if not array.flags.c_contiguous:
+        raise ValueError("the step loop's frame takes C-contiguous arrays only")
     frame[at] = array.ctypes.data
     for d in range(array.ndim):
         frame[at + 1 + d] = array.shape[d]

@@ -7,7 +7,8 @@ in this process nor in numba's disk cache will compile, so it tells :func:`forma
 with the time taken. Once a driver is in memory the check is one attribute
 test.
 
-This module holds no kernel: editing it does not recompile them.
+Like every file of this package, it is part of each loop's digest
+(:func:`formation.fast.loopfile.digest`).
 """
 
 from __future__ import annotations

@@ -16,9 +16,10 @@ import threading
 
 import numpy as np
 
+from .. import notices
 from ..engine import CandidateParams, Model, Outcome
 from ..kernels.jit import numba
-from ..kernels.npmath import power_loop
+from ..kernels.npmath import compile_cached, power_loop
 from . import aside, generate, loopfile
 from .atomics import scalar_loops
 from .compile_note import will_compile
@@ -119,9 +120,14 @@ def _first_call(module, args: tuple, out_values, out_ints) -> None:
     with loopfile.locked(module.LOCK), scalar_loops():
         helper = aside.start(module) if will_compile([module.run_batch]) else None
         try:
+            if helper is not None:
+                compile_cached()        # what the step loop calls, for the helper to load
             module.run_batch.compile(signature)
         finally:
-            aside.finish(helper)
+            helped = aside.finish(helper)
+        if helper is not None and not helped:
+            notices.compile_notice("the second process did not compile the step loop; "
+                                   "compiling it here ...")
         module.step_address()
 
 

@@ -12,7 +12,13 @@ those of a loop that took the arrays themselves.
 
 Each array has a row of :data:`ROW` int64: its address, then its shape (up
 to three dimensions). After the rows: the power loop's address (the first
-item of the power workspace) and the failed check the loop returns.
+item of the power workspace) and the failed check, which the loop writes.
+
+The driver passes the arrays themselves beside the frame (``owners`` of
+:func:`~formation.fast.atomics.call_step`), so that none is freed while
+the loop runs. An error inside the loop would not propagate through the C
+callback (numba prints it and returns a meaningless count); the kernels
+raise none (``error_model="numpy"``, no allocation).
 """
 
 from __future__ import annotations
@@ -72,6 +78,13 @@ def fill(has_filter: bool, indent: str = "    ") -> list[str]:
         lines.append(f"{indent}_put(frame, {row * ROW}, {expression})")
     lines.append(f"{indent}frame[{power_loop_slot(has_filter)}] = pw[0]")
     return lines
+
+
+def owners(has_filter: bool) -> str:
+    """The tuple of the arrays the frame points into (kept alive over the loop's call)."""
+    names = ["gains", "fpar", "ipar", "state", "sat", "leader", "od", "odir", "radii", "passed",
+             "pw", "sw", "data", "tune", "state_all", "scratch_all", "offs"]
+    return "(" + ", ".join(names + (["flt"] if has_filter else [])) + ")"
 
 
 def read(has_filter: bool, indent: str = "    ") -> list[str]:

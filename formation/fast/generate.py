@@ -346,7 +346,7 @@ def _simulate_one(slots, local, dim) -> list[str]:
     out += [f"    pw = _power_workspace(ipar[{I_POW_LOOP}], n_agents * max(n_obs, n_agents))",
             "    sw = (_zeros_int(3 * 64).reshape((3, 64)), _zeros(64))",
             *frame.fill(has),
-            f"    steps = _call_step(ipar[{I_STEP_LOOP}], frame)",
+            f"    steps = _call_step(ipar[{I_STEP_LOOP}], frame, {frame.owners(has)})",
             f"    reason = frame[{frame.reason_slot(has)}]"]
     settling = next(k for k, s in enumerate(slots) if s.role == "settling")
     metrics = [k for k, s in enumerate(slots) if s.role == "metric"]
@@ -392,7 +392,8 @@ from formation.fast.atomics import (DRIVER_CACHED, ONE_RUN_INLINE, STEP_CALLBACK
                                     advance_rows as _advance_rows, call_step as _call_step,
                                     compiled, fetch_add, frame_view as _frame_view,
                                     power_workspace as _power_workspace, put as _put,
-                                    view as _view, zeros as _zeros, zeros_bool as _zeros_bool,
+                                    scalar_loops as _scalar_loops, view as _view,
+                                    zeros as _zeros, zeros_bool as _zeros_bool,
                                     zeros_int as _zeros_int)
 from formation.kernels.npmath import nan_min
 '''
@@ -403,11 +404,14 @@ _STEP = []
 
 def step_address():
     """The address of the compiled step loop ``_run``: loaded from numba's disk cache, else
-    compiled (:mod:`formation.fast.aside` compiles it in a second process meanwhile)."""
+    compiled (:mod:`formation.fast.aside` compiles it in a second process meanwhile); once
+    per process, under numba's compiler lock with LLVM's loop vectorizer off."""
     if not _STEP:
         from numba import cfunc
 
-        _STEP.append(cfunc(STEP_SIGNATURE, **STEP_CALLBACK)(_run))
+        with _scalar_loops():
+            if not _STEP:
+                _STEP.append(cfunc(STEP_SIGNATURE, **STEP_CALLBACK)(_run))
     return _STEP[0].address
 '''
 
@@ -424,7 +428,7 @@ def source(slots: list[Slot], order: str, dim: int) -> str:
               + _propagate(slots, local) + _observe(slots, local))
     body = _RUN_PAPER if order == "paper" else _RUN_STANDARD
     has = bool(_flt(slots))
-    calls = dict(flt=", flt" if has else "", flt0=", flt[0]" if has else "",
+    calls = dict(flt0=", flt[0]" if has else "",
                  flt1=", flt[1]" if has else "",
                  advance_flt="\n        _advance_rows(flt)" if has else "")
     run = (_RUN_HEAD + body).format(order=order, F_DT=F_DT, I_STEPS=I_STEPS,

@@ -89,7 +89,8 @@ _BY_COMPOSITION: dict[tuple, object] = {}
 def loop_module(slots: list[Slot], order: str, dim: int):
     """The imported generated module of this composition (written on first use).
 
-    Returns the module and the path of its lock file (held around a first compile).
+    Returns the module; ``module.LOCK`` is the path of its lock file (held around a first
+    compile).
     """
     composition = (tuple(slot.signature() for slot in slots), order, dim)
     if composition in _BY_COMPOSITION:     # the source and its digest once per process

@@ -149,6 +149,21 @@ def pairwise_sum(a, start, n, sum_workspace):
     return pairwise_sum_run(a, start + 0, n + 0, stack, left)
 
 
+def compile_cached() -> None:
+    """Compile (or load from numba's disk cache) :func:`pairwise_sum_run` for the arrays a
+    step loop passes it (1-D float64, the sum workspace's int64 (3, 64) and float64 (64,)).
+
+    A first compile runs this while a second process compiles the step loop
+    (:mod:`formation.fast.aside`), which then loads the function from the
+    cache instead of compiling it too. The two processes write the same
+    entry of numba's index (one signature), the helper about seconds later.
+    """
+    if types is None:  # pragma: no cover - only without numba
+        return
+    vector, table = types.Array(types.float64, 1, "C"), types.Array(types.int64, 2, "C")
+    pairwise_sum_run.compile((vector, types.int64, types.int64, table, vector))
+
+
 @compiled(INLINE)
 def array_power(power_workspace, values, n, exponent):
     """``values[:n] = values[:n] ** exponent`` in place, bit for bit as numpy's ``array ** p``.
