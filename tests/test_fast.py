@@ -482,7 +482,7 @@ def test_the_step_loop_compiles_in_a_second_process(paper, tmp_path):
     assert module.step_address() != 0
 
 
-def test_a_filled_cache_loads_both_parts_and_starts_no_helper(paper):
+def test_a_filled_cache_loads_both_parts_and_starts_no_helper(paper, tmp_path):
     """From a filled cache a new process loads the driver and the step loop (no compile)
     and starts no second process."""
     import subprocess
@@ -499,6 +499,8 @@ def test_a_filled_cache_loads_both_parts_and_starts_no_helper(paper):
             "fast.warmup(model)\n"
             "module, _ = drivers.loop_for(drivers._one_start(model))\n"
             "print(module._STEP[0].cache_hits, sum(module.run_batch.stats.cache_hits.values()))\n")
-    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    # run outside the checkout, whose formation/ would shadow the installed package
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          cwd=tmp_path)
     assert done.returncode == 0, done.stderr
     assert done.stdout.split() == ["1", "1"]
