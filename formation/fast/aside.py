@@ -55,12 +55,11 @@ def finish(process: subprocess.Popen | None) -> bool:
 
 
 def main(path: str) -> int:
-    """Compile the step loop of the generated module at ``path`` into numba's disk cache."""
-    from .atomics import scalar_loops
+    """Compile the step loop of the generated module at ``path`` into numba's disk cache
+    (``step_address`` compiles it as the calling process would)."""
     from .loopfile import import_file
 
-    with scalar_loops():
-        import_file(path).step_address()
+    import_file(path).step_address()
     return 0
 
 

@@ -14,8 +14,8 @@ from ..kernels.jit import DRIVER, INLINE, ONE_RUN, STEP, cgutils, compiled, intr
 from ..kernels.jit import njit, types
 
 __all__ = ["DRIVER_CACHED", "INLINE", "ONE_RUN", "STEP", "STEP_CALLBACK", "STEP_SIGNATURE",
-           "compiled", "ONE_RUN_INLINE", "scalar_loops", "fetch_add", "view", "frame_view",
-           "call_step", "put", "zeros", "zeros_bool", "zeros_int", "advance", "advance_rows",
+           "compiled", "ONE_RUN_INLINE", "scalar_loops", "fetch_add", "view", "call_step",
+           "put", "zeros", "zeros_bool", "zeros_int", "advance", "advance_rows",
            "power_workspace", "njit"]
 
 #: one candidate's run (allocates its buffers), inlined into the drivers: numba optimises
@@ -75,39 +75,27 @@ def fetch_add(typingctx, array, index, value):
 @intrinsic
 def view(typingctx, address, shape, dtype):
     """A C-contiguous array of ``dtype`` and ``shape`` (a tuple) over the memory at ``address``
-    (int64), owned by someone else: the step loop's view of an array of the frame."""
+    (an int64 address, or a pointer: the frame the step loop receives), owned by someone
+    else: the step loop's view of the frame and of an array of the frame."""
     ndim = len(shape)
     array_type = types.Array(dtype.dtype, ndim, "C")
 
     def codegen(context, builder, signature, args):
         array = context.make_array(array_type)(context, builder)
-        item = context.get_data_type(array_type.dtype)
-        itemsize = context.get_constant(types.intp, context.get_abi_sizeof(item))
+        item = context.get_data_type(array_type.dtype).as_pointer()
+        itemsize = context.get_constant(types.intp, context.get_abi_sizeof(item.pointee))
         dims = cgutils.unpack_tuple(builder, args[1], ndim)
         strides, stride = [], itemsize
         for dim in reversed(dims):
             strides.insert(0, stride)
             stride = builder.mul(stride, dim)
-        context.populate_array(array, data=builder.inttoptr(args[0], item.as_pointer()),
-                               shape=dims, strides=strides, itemsize=itemsize, meminfo=None)
+        data = (builder.bitcast(args[0], item) if isinstance(signature.args[0], types.CPointer)
+                else builder.inttoptr(args[0], item))
+        context.populate_array(array, data=data, shape=dims, strides=strides,
+                               itemsize=itemsize, meminfo=None)
         return array._getvalue()
 
     return array_type(address, shape, dtype), codegen
-
-
-@intrinsic
-def frame_view(typingctx, pointer, n):
-    """The frame (int64, ``n``) at ``pointer``, as the step loop receives it."""
-    array_type = types.Array(types.int64, 1, "C")
-
-    def codegen(context, builder, signature, args):
-        array = context.make_array(array_type)(context, builder)
-        eight = context.get_constant(types.intp, 8)
-        context.populate_array(array, data=args[0], shape=[args[1]], strides=[eight],
-                               itemsize=eight, meminfo=None)
-        return array._getvalue()
-
-    return array_type(pointer, n), codegen
 
 
 @intrinsic

@@ -58,17 +58,19 @@ def arrays(has_filter: bool) -> tuple:
     return ARRAYS + ((FILTER,) if has_filter else ())
 
 
-def size(has_filter: bool) -> int:
-    """int64 in the frame: the rows, the power loop, the failed check."""
-    return ROW * len(arrays(has_filter)) + 2
-
-
 def power_loop_slot(has_filter: bool) -> int:
+    """Where the power loop's address goes: right after the rows."""
     return ROW * len(arrays(has_filter))
 
 
 def reason_slot(has_filter: bool) -> int:
-    return ROW * len(arrays(has_filter)) + 1
+    """Where the loop writes the failed check (or -1)."""
+    return power_loop_slot(has_filter) + 1
+
+
+def size(has_filter: bool) -> int:
+    """int64 in the frame: the rows, the power loop, the failed check."""
+    return reason_slot(has_filter) + 1
 
 
 def fill(has_filter: bool, indent: str = "    ") -> list[str]:
@@ -81,15 +83,16 @@ def fill(has_filter: bool, indent: str = "    ") -> list[str]:
 
 
 def owners(has_filter: bool) -> str:
-    """The tuple of the arrays the frame points into (kept alive over the loop's call)."""
-    names = ["gains", "fpar", "ipar", "state", "sat", "leader", "od", "odir", "radii", "passed",
-             "pw", "sw", "data", "tune", "state_all", "scratch_all", "offs"]
-    return "(" + ", ".join(names + (["flt"] if has_filter else [])) + ")"
+    """The tuple of the driver's arrays (and tuples of arrays) the rows point into, kept
+    alive over the loop's call: each row's expression without its index, once."""
+    names = dict.fromkeys(expression.split("[")[0]
+                          for _, _, _, expression in arrays(has_filter))
+    return "(" + ", ".join(names) + ")"
 
 
 def read(has_filter: bool, indent: str = "    ") -> list[str]:
     """The step loop's lines making its arrays (and ``pw``, ``sw``) from ``frame``."""
-    lines = [f"{indent}frame = _frame_view(frame_pointer, {size(has_filter)})"]
+    lines = [f"{indent}frame = _view(frame_pointer, ({size(has_filter)},), np.int64)"]
     for row, (name, dims, dtype, _) in enumerate(arrays(has_filter)):
         at = row * ROW
         shape = ", ".join(f"frame[{at + 1 + d}]" for d in range(dims))

@@ -390,7 +390,7 @@ import numpy as np
 from formation.fast.atomics import (DRIVER_CACHED, ONE_RUN_INLINE, STEP_CALLBACK,
                                     STEP_SIGNATURE, advance as _advance,
                                     advance_rows as _advance_rows, call_step as _call_step,
-                                    compiled, fetch_add, frame_view as _frame_view,
+                                    compiled, fetch_add,
                                     power_workspace as _power_workspace, put as _put,
                                     scalar_loops as _scalar_loops, view as _view,
                                     zeros as _zeros, zeros_bool as _zeros_bool,
