@@ -20,7 +20,7 @@ from .. import notices
 from ..engine import CandidateParams, Model, Outcome
 from ..kernels.jit import numba
 from ..kernels.npmath import compile_cached, power_loop
-from . import aside, generate, loopfile
+from . import aside, frame, generate, loopfile, raised
 from .atomics import scalar_loops
 from .compile_note import will_compile
 from .compose import compose, gains_table, initial_states, layout_of, tune_table
@@ -107,7 +107,14 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
     if not module.run_batch.signatures:
         _first_call(module, args, out_values, out_ints)
     args[4][generate.I_STEP_LOOP] = module.step_address()
-    _drive(module, args, workers, out_values, out_ints)
+    with raised.capture() as captured:
+        try:
+            _drive(module, args, workers, out_values, out_ints)
+        except Exception as exc:        # a kernel raised in the driver
+            raise raised.failure(slots, exc) from exc
+    if (out_ints[:, generate.O_REASON] == frame.UNFINISHED).any():   # ... or in the step loop
+        error = captured.errors[0] if captured.errors else None
+        raise raised.failure(slots, error) from error
     return _outcome(model, out_values, out_ints)
 
 
@@ -132,13 +139,23 @@ def _first_call(module, args: tuple, out_values, out_ints) -> None:
 
 
 def _drive(module, args: tuple, workers: int, out_values, out_ints) -> None:
-    """``module.run_batch`` on ``workers`` threads (this one alone for one worker)."""
+    """``module.run_batch`` on ``workers`` threads (this one alone for one worker).
+
+    An exception in any thread is raised here, once every thread has stopped.
+    """
     counter = np.zeros(1, dtype=np.int64)
     if workers <= 1:
         module.run_batch(counter, *args, out_values, out_ints)
         return
-    threads = [threading.Thread(target=module.run_batch, args=(counter, *args, out_values, out_ints))
-               for _ in range(workers - 1)]
+    errors = []
+
+    def work():
+        try:
+            module.run_batch(counter, *args, out_values, out_ints)
+        except BaseException as exc:    # carried to the caller's thread
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work) for _ in range(workers - 1)]
     for thread in threads:
         thread.start()
     try:
@@ -146,6 +163,8 @@ def _drive(module, args: tuple, workers: int, out_values, out_ints) -> None:
     finally:
         for thread in threads:
             thread.join()
+    if errors:
+        raise errors[0]
 
 
 def _outcome(model: Model, out_values: np.ndarray, out_ints: np.ndarray) -> Outcome:

@@ -16,15 +16,20 @@ item of the power workspace) and the failed check, which the loop writes.
 
 The driver passes the arrays themselves beside the frame (``owners`` of
 :func:`~formation.fast.atomics.call_step`), so that none is freed while
-the loop runs. An error inside the loop would not propagate through the C
-callback (numba prints it and returns a meaningless count); the kernels
-raise none (``error_model="numpy"``, no allocation).
+the loop runs. An exception inside the loop (the built-in kernels raise
+none; a third party's may) cannot propagate through the C callback: numba
+reports it to :data:`sys.unraisablehook` and returns. The driver writes
+:data:`UNFINISHED` where the loop writes its failed check, so that such a
+candidate is never taken for one that ran (:mod:`formation.fast.raised`).
 """
 
 from __future__ import annotations
 
 #: int64 per array in the frame: address, shape[0], shape[1], shape[2]
 ROW = 4
+
+#: the failed check's slot before the loop writes it (a check's index, or -1, after)
+UNFINISHED = -2
 
 #: the step loop's arrays in the order of their rows: (name in the loop, dimensions, dtype,
 #: the driver's expression for it)
@@ -79,6 +84,7 @@ def fill(has_filter: bool, indent: str = "    ") -> list[str]:
     for row, (_, _, _, expression) in enumerate(arrays(has_filter)):
         lines.append(f"{indent}_put(frame, {row * ROW}, {expression})")
     lines.append(f"{indent}frame[{power_loop_slot(has_filter)}] = pw[0]")
+    lines.append(f"{indent}frame[{reason_slot(has_filter)}] = {UNFINISHED}")
     return lines
 
 
