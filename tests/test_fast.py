@@ -65,12 +65,24 @@ def assert_identical(a, b):
 
 # -- agreement with the numpy engine ----------------------------------------------
 
-@pytest.fixture(scope="module", params=formation.bundled_names())
+#: bundled scenarios whose components have no kernels (they run on numpy)
+NUMPY_ONLY = {"olfati-vs-paper"}
+
+
+@needs_numba
+def test_every_other_bundled_scenario_runs_compiled():
+    supported = {name: fast.supports(formation.load_scenario(name).model)
+                 for name in formation.bundled_names()}
+    assert {name for name, ok in supported.items() if not ok} == NUMPY_ONLY
+    reasons = fast.unsupported(formation.load_scenario("olfati-vs-paper").model)
+    assert any("terms.lattice" in line and "OlfatiSaberAlpha has no kernels" in line
+               for line in reasons)
+
+
+@pytest.fixture(scope="module", params=sorted(set(formation.bundled_names()) - NUMPY_ONLY))
 def bundled(request):
     """(scenario, numpy outcome, fast outcome) on random designs, horizon shortened."""
     scenario = formation.load_scenario(request.param, overrides={"time.horizon": HORIZON})
-    if not fast.supports(scenario.model):
-        pytest.skip(f"{request.param}: {'; '.join(fast.unsupported(scenario.model))}")
     designs = random_designs(scenario, BATCH, seed=1)
     if scenario.references:
         designs = np.vstack([[ref["design"] for ref in scenario.references], designs])
