@@ -41,6 +41,9 @@ class ScenarioError(FormationError, ValueError):
         self.line = line
         super().__init__(str(self))
 
+    def __reduce__(self):   # pickled whole (a process-pool or Dask worker's error)
+        return type(self), (self.message, self.path, self.source, self.line)
+
     def __str__(self) -> str:
         where = self.source or "<scenario>"
         if self.line is not None:
@@ -113,6 +116,9 @@ class PluginFailure(FormationError, RuntimeError):
         self.group = group
         super().__init__(f"{place} ({plugin} from {distribution}): {what}")
 
+    def __reduce__(self):   # pickled whole: a worker process's failure reaches the caller as itself
+        return type(self), (self.place, self.plugin, self.distribution, self.what, self.group)
+
 
 SIGNAL_NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
 
@@ -137,6 +143,9 @@ class StudyInterrupted(BaseException):
         self.signum = signum
         self.result = None
         self.out = None
+
+    def __reduce__(self):
+        return type(self), (self.signum,)
 
     @property
     def name(self) -> str:

@@ -155,3 +155,39 @@ def test_job_rows_slice_every_array():
     part = job.rows(1, 2)
     assert part.design.shape == (1, 6) and part.initial_velocities[0, 0, 0] == 1.0
     assert part.settling_cap == 5.0
+
+
+def test_every_error_type_pickles_whole():
+    """A worker's error crosses to the caller by pickle: every field, the same message."""
+    import pickle
+
+    from formation.errors import PluginFailure, ScenarioError, StudyInterrupted
+
+    errors = [ScenarioError("expected a number > 0", "time.dt", "s.yaml", 4),
+              PluginFailure("controller.terms.swirl", "swirl", "formation-gusts",
+                            "ValueError: no", group="terms"),
+              StudyInterrupted(15)]
+    for error in errors:
+        copy = pickle.loads(pickle.dumps(error))
+        assert type(copy) is type(error) and str(copy) == str(error)
+        assert vars(copy) == vars(error)
+
+
+def test_a_workers_error_reaches_the_caller_and_the_pool_stays_usable():
+    from formation.errors import ScenarioError
+
+    scenario = formation.load_scenario("paper", overrides={"time.horizon": 5.0})
+    good = job_for(scenario, np.array([FMINCON]))
+    bad = dataclasses.replace(good, tree={**good.tree, "time": {**good.tree["time"], "dt": -1.0}},
+                              scenario=None)
+    from formation.scenario import build
+
+    with pytest.raises(ScenarioError) as here:
+        build(bad.tree, bad.source)
+    assert "time.dt" in str(here.value)
+    with ProcessPool(1) as pool:
+        with pytest.raises(ScenarioError) as there:     # not BrokenProcessPool
+            pool.run([bad])
+        outcome, = pool.run([good])
+    assert str(there.value) == str(here.value) and vars(there.value) == vars(here.value)
+    assert outcome.metrics["settling_time"].shape == (1,)
