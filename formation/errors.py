@@ -42,7 +42,7 @@ class ScenarioError(FormationError, ValueError):
         super().__init__(str(self))
 
     def __reduce__(self):   # pickled whole (a process-pool or Dask worker's error)
-        return type(self), (self.message, self.path, self.source, self.line)
+        return type(self), (self.message, self.path, self.source, self.line), self.__dict__
 
     def __str__(self) -> str:
         where = self.source or "<scenario>"
@@ -117,7 +117,8 @@ class PluginFailure(FormationError, RuntimeError):
         super().__init__(f"{place} ({plugin} from {distribution}): {what}")
 
     def __reduce__(self):   # pickled whole: a worker process's failure reaches the caller as itself
-        return type(self), (self.place, self.plugin, self.distribution, self.what, self.group)
+        return (type(self), (self.place, self.plugin, self.distribution, self.what, self.group),
+                self.__dict__)
 
 
 SIGNAL_NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
@@ -145,7 +146,7 @@ class StudyInterrupted(BaseException):
         self.out = None
 
     def __reduce__(self):
-        return type(self), (self.signum,)
+        return type(self), (self.signum,), self.__dict__    # with result and out
 
     @property
     def name(self) -> str:

@@ -163,14 +163,32 @@ def test_every_error_type_pickles_whole():
 
     from formation.errors import PluginFailure, ScenarioError, StudyInterrupted
 
+    interrupted = StudyInterrupted(15)
+    interrupted.result, interrupted.out = {"best": 34.0}, "runs/ga"
     errors = [ScenarioError("expected a number > 0", "time.dt", "s.yaml", 4),
               PluginFailure("controller.terms.swirl", "swirl", "formation-gusts",
                             "ValueError: no", group="terms"),
-              StudyInterrupted(15)]
+              interrupted]
     for error in errors:
+        error.add_note("while evaluating batch 3")
         copy = pickle.loads(pickle.dumps(error))
         assert type(copy) is type(error) and str(copy) == str(error)
-        assert vars(copy) == vars(error)
+        assert vars(copy) == vars(error) and copy.__notes__ == ["while evaluating batch 3"]
+
+
+def test_a_plugin_failure_in_a_worker_process_reaches_the_caller():
+    """Before, its constructor could not be rebuilt: the caller got BrokenProcessPool."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    from formation.errors import PluginFailure
+    from raising_kernels import fail_in_a_worker
+
+    with ProcessPoolExecutor(1, mp_context=multiprocessing.get_context("spawn")) as pool:
+        with pytest.raises(PluginFailure) as caught:
+            pool.submit(fail_in_a_worker).result()
+        assert pool.submit(abs, -2).result() == 2        # the pool stays usable
+    assert (caught.value.place, caught.value.what) == ("controller.terms.swirl", "ValueError: no")
 
 
 def test_a_workers_error_reaches_the_caller_and_the_pool_stays_usable():

@@ -18,6 +18,7 @@ import numpy as np
 
 from .. import notices
 from ..engine import CandidateParams, Model, Outcome
+from ..errors import PluginFailure
 from ..kernels.jit import numba
 from ..kernels.npmath import compile_cached, power_loop
 from . import aside, frame, generate, loopfile, raised
@@ -89,6 +90,8 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
     ValueError
         A component has no kernel (the message names it), or ``threads`` is
         out of range.
+    PluginFailure
+        A kernel raised (the component named as the numpy backend names it).
     """
     if numba is None:
         raise ValueError("the fast engine cannot run this model: numba is not installed "
@@ -107,15 +110,62 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
     if not module.run_batch.signatures:
         _first_call(module, args, out_values, out_ints)
     args[4][generate.I_STEP_LOOP] = module.step_address()
-    with raised.capture() as captured:
+    out_ints[:, generate.O_REASON] = frame.UNFINISHED     # until a row's run ends
+    driver_error = None
+    with raised.CallbackErrors() as reported:
         try:
-            _drive(module, args, workers, out_values, out_ints)
-        except Exception as exc:        # a kernel raised in the driver
-            raise raised.failure(slots, exc) from exc
-    if (out_ints[:, generate.O_REASON] == frame.UNFINISHED).any():   # ... or in the step loop
-        error = captured.errors[0] if captured.errors else None
-        raise raised.failure(slots, error) from error
+            _drive(module, args, workers, out_values, out_ints, reported)
+        except Exception as exc:        # a kernel raised in the driver (or numba did)
+            driver_error = exc
+    unfinished = np.flatnonzero(out_ints[:, generate.O_REASON] == frame.UNFINISHED)
+    if driver_error is not None or unfinished.size:
+        error = reported.errors[0] if reported.errors else driver_error
+        failure = _failure(model, params, slots, unfinished, error, error is not driver_error)
+        if failure is error:
+            raise error
+        raise failure from error
     return _outcome(model, out_values, out_ints)
+
+
+def _failure(model: Model, params: CandidateParams, slots, unfinished, error,
+             in_step_loop: bool) -> BaseException:
+    """What a run in which ``error`` was raised (in the step loop, or in the driver) raises.
+
+    The numpy backend's :class:`~formation.errors.PluginFailure` for the
+    first unfinished candidate (the lowest row a thread started: rows are
+    taken in order, so it is one that failed), which names the component
+    exactly; failing that, the component whose kernel is the raise site;
+    failing that, a driver's exception as it is (not a kernel's), or, from
+    the step loop, a failure naming the raise site.
+    """
+    from ..engine import run as run_numpy
+
+    if unfinished.size:
+        row = int(unfinished[0])
+        try:
+            run_numpy(_candidate(model, row), params.subset(np.array([row])))
+        except PluginFailure as numpy_failure:
+            return numpy_failure
+        except Exception:               # numpy fails otherwise: the raise site names it
+            pass
+    named = raised.failure(slots, error)
+    if named is not None:
+        return named
+    if error is not None and not in_step_loop:
+        return error                     # not a kernel's: the driver's own
+    return raised.unplaced(error)
+
+
+def _candidate(model: Model, row: int) -> Model:
+    """``model`` with candidate ``row``'s initial state alone, when it holds one per candidate."""
+    import dataclasses
+
+    def pick(values):
+        values = np.asarray(values)
+        return values[row:row + 1] if values.ndim == 3 else values
+
+    return dataclasses.replace(model, initial_positions=pick(model.initial_positions),
+                               initial_velocities=pick(model.initial_velocities))
 
 
 def _first_call(module, args: tuple, out_values, out_ints) -> None:
@@ -138,10 +188,13 @@ def _first_call(module, args: tuple, out_values, out_ints) -> None:
         module.step_address()
 
 
-def _drive(module, args: tuple, workers: int, out_values, out_ints) -> None:
+def _drive(module, args: tuple, workers: int, out_values, out_ints,
+           reported: raised.CallbackErrors) -> None:
     """``module.run_batch`` on ``workers`` threads (this one alone for one worker).
 
-    An exception in any thread is raised here, once every thread has stopped.
+    Each worker thread joins ``reported`` (numba's reports from the step
+    loop). An exception in any thread is raised here, once every thread has
+    stopped (the others' as notes on it).
     """
     counter = np.zeros(1, dtype=np.int64)
     if workers <= 1:
@@ -150,6 +203,7 @@ def _drive(module, args: tuple, workers: int, out_values, out_ints) -> None:
     errors = []
 
     def work():
+        reported.adopt()
         try:
             module.run_batch(counter, *args, out_values, out_ints)
         except BaseException as exc:    # carried to the caller's thread
@@ -164,6 +218,8 @@ def _drive(module, args: tuple, workers: int, out_values, out_ints) -> None:
         for thread in threads:
             thread.join()
     if errors:
+        for other in errors[1:]:
+            errors[0].add_note(f"another thread raised too: {raised.describe(other)}")
         raise errors[0]
 
 

@@ -20,7 +20,8 @@ the loop runs. An exception inside the loop (the built-in kernels raise
 none; a third party's may) cannot propagate through the C callback: numba
 reports it to :data:`sys.unraisablehook` and returns. The driver writes
 :data:`UNFINISHED` where the loop writes its failed check, so that such a
-candidate is never taken for one that ran (:mod:`formation.fast.raised`).
+candidate is never taken for one that ran: its metrics are not read and no
+other candidate starts (:mod:`formation.fast.raised`).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""A kernel that raises: its exception as a :class:`~formation.errors.PluginFailure`.
+"""A kernel that raises: the exception, and the component it belongs to.
 
 The built-in kernels raise nothing, but a third party's may (``raise`` in
 an ``njit`` function is allowed). Raised in the driver, the exception
@@ -7,9 +7,12 @@ reaches :func:`formation.fast.drivers.run` like any Python exception
 over). Raised in the step loop, a C callback, it cannot propagate: numba
 hands it to :data:`sys.unraisablehook` (which would only print it) and the
 callback returns; the loop's frame then still says
-:data:`~formation.fast.frame.UNFINISHED`. :class:`capture` takes those
-exceptions while a batch runs, and :func:`failure` names the component
-whose kernel raised, as the numpy path names the plug-in it was calling.
+:data:`~formation.fast.frame.UNFINISHED`. :class:`CallbackErrors` takes
+those reports from a run's own threads while it runs.
+
+Which component raised is told best by the numpy backend, whose methods
+the kernels mirror (the drivers re-run the first failed candidate on it);
+:func:`failure` names it from the traceback when numpy does not raise.
 """
 
 from __future__ import annotations
@@ -27,78 +30,115 @@ _GROUPS = {"dynamics": "dynamics", "term": "terms", "filter": "filters",
 #: how numba names the object of an exception raised in a compiled callback
 _NUMBA_OBJECT = "<numba."
 
+#: reports kept per run (every candidate of a batch may raise the same)
+KEPT = 8
+
 _lock = threading.Lock()
-_active: list["capture"] = []
+_active: list["CallbackErrors"] = []
 _previous_hook = None
 
 
-class capture:
-    """While active, exceptions numba raised in a compiled callback go to ``errors``.
+class CallbackErrors:
+    """While active, exceptions numba reports from a compiled callback on this run's threads.
 
-    Other unraisable exceptions, and every one outside a capture, go to the
-    hook that was installed before. Captures may nest or overlap (threads);
-    each active one receives every callback exception.
+    The thread that enters is the run's; a worker thread joins with
+    :meth:`adopt`. Reports from other threads, and other unraisable
+    exceptions, go to the hook that was installed before. Runs on several
+    Python threads at once each keep their own.
+
+    Attributes
+    ----------
+    errors : list of BaseException
+        The first :data:`KEPT` reports, with numba's traceback (the raise site).
     """
 
     def __init__(self):
         self.errors: list[BaseException] = []
+        self._threads: set[int] = set()
 
-    def __enter__(self) -> "capture":
+    def adopt(self) -> None:
+        """Count the calling thread as this run's."""
+        with _lock:
+            self._threads.add(threading.get_ident())
+
+    def __enter__(self) -> "CallbackErrors":
         global _previous_hook
         with _lock:
             if not _active:
                 _previous_hook = sys.unraisablehook
                 sys.unraisablehook = _hook
             _active.append(self)
+            self._threads.add(threading.get_ident())
         return self
 
     def __exit__(self, *exc_info) -> None:
         with _lock:
             _active.remove(self)
-            if not _active:
+            if not _active and sys.unraisablehook is _hook:   # keep a hook set meanwhile
                 sys.unraisablehook = _previous_hook
 
 
 def _hook(unraisable) -> None:
+    """``sys.unraisablehook`` while a run is active: a report from a run's thread to its run."""
+    ident = threading.get_ident()
     target = unraisable.object
     with _lock:
-        takers = list(_active) if isinstance(target, str) and target.startswith(_NUMBA_OBJECT) else []
+        owner = None
+        if isinstance(target, str) and target.startswith(_NUMBA_OBJECT):
+            owner = next((run for run in _active if ident in run._threads), None)
         previous = _previous_hook
-    if not takers:
+    if owner is None:
         (previous or sys.__unraisablehook__)(unraisable)
         return
     error = unraisable.exc_value
     if error is not None and unraisable.exc_traceback is not None:
         error = error.with_traceback(unraisable.exc_traceback)
-    for taker in takers:
-        if len(taker.errors) < 8:       # a batch's every candidate may raise the same
-            taker.errors.append(error)
+    if error is not None and len(owner.errors) < KEPT:
+        owner.errors.append(error)
 
 
-def failure(slots, error: BaseException | None) -> PluginFailure:
-    """``error``, raised by a kernel, as a failure naming the component it belongs to.
+def failure(slots, error: BaseException | None) -> PluginFailure | None:
+    """``error``, raised by a kernel, as a failure naming the component whose kernel raised.
 
     Parameters
     ----------
     slots : list of formation.fast.compose.Slot
         The composition that ran.
     error : BaseException or None
-        What a kernel raised (``None``: the step loop stopped and numba
-        reported nothing, e.g. under a foreign unraisable hook).
+        What a kernel raised, with numba's traceback (its innermost frame
+        is the raise site); ``None``: numba reported nothing.
+
+    Returns
+    -------
+    PluginFailure or None
+        ``None`` when the raise site is not one component's kernel (a
+        helper a kernel calls, a kernel two components share, or no
+        kernel at all).
     """
     if error is None:
-        return PluginFailure("the compiled step loop", "a kernel", "no component",
-                             "stopped without an exception numba reported (see stderr)")
-    what = f"{type(error).__name__}: {error}".splitlines()[0]
+        return None
     frames = _frames(error)
-    slot = _owner(slots, frames)
+    slot = _owner(slots, frames[:1])
     if slot is None:
-        where = f"{frames[0][0]}:{frames[0][2]}" if frames else "an unknown place"
-        function = frames[0][1] if frames else "a kernel"
-        return PluginFailure("the compiled loop", f"{function} at {where}", "no component's kernels",
-                             what)
+        return None
     name = getattr(slot.component, "name", "") or type(slot.component).__name__
-    return PluginFailure(_place(slots, slot), name, None, what, group=_GROUPS[slot.role])
+    return PluginFailure(_place(slots, slot), name, None, describe(error),
+                         group=_GROUPS[slot.role])
+
+
+def unplaced(error: BaseException | None) -> PluginFailure:
+    """A failure of a kernel no component can be named for: the raise site in its message."""
+    if error is None:
+        return PluginFailure("the compiled step loop", "a kernel", "unknown",
+                             "stopped without an exception numba reported (see stderr)")
+    frames = _frames(error)
+    where = f" (raised at {frames[0][0]}:{frames[0][2]} in {frames[0][1]})" if frames else ""
+    return PluginFailure("the compiled loop", "a kernel", "unknown", describe(error) + where)
+
+
+def describe(error: BaseException) -> str:
+    """``Type: message``, its first line."""
+    return f"{type(error).__name__}: {error}".splitlines()[0]
 
 
 def _frames(error: BaseException) -> list[tuple[str, str, int]]:
@@ -112,27 +152,24 @@ def _frames(error: BaseException) -> list[tuple[str, str, int]]:
 
 
 def _owner(slots, frames):
-    """The slot whose kernel (or, failing that, whose kernels' file alone) a frame is in."""
-    functions, files = {}, {}
+    """The one slot with a kernel whose code is a frame's, or ``None`` (none, or several)."""
+    sites = {}
     for slot in slots:
         for path in slot.kernels.paths().values():
             module_name, _, function = path.partition(":")
             code = _code(sys.modules.get(module_name), function)
             if code is not None:
-                functions.setdefault((code.co_filename, code.co_name), slot)
-                files.setdefault(code.co_filename, set()).add(id(slot))
+                sites.setdefault((code.co_filename, code.co_name), set()).add(id(slot))
     by_id = {id(slot): slot for slot in slots}
     for filename, function, _ in frames:
-        if (filename, function) in functions:
-            return functions[filename, function]
-    for filename, _, _ in frames:
-        owners = files.get(filename, set())
+        owners = sites.get((filename, function), set())
         if len(owners) == 1:
             return by_id[next(iter(owners))]
     return None
 
 
 def _code(module, function: str):
+    """The code object of ``module.function`` (a numba dispatcher's Python function's)."""
     target = getattr(module, function, None)
     target = getattr(target, "py_func", target)
     return getattr(target, "__code__", None)
