@@ -20,6 +20,7 @@ Layout
 ``drivers``       a batch through the generated drivers; :func:`run`, :func:`warmup`
 ``frame``         how the driver hands a candidate's arrays to the step loop
 ``aside``         a first compile's step loop, built in a second process meanwhile
+``raised``        a kernel that raised: numba's reports from the step loop, the component
 ``compile_note``  tells :mod:`formation.notices` when a first run compiles a loop
 
 Design
