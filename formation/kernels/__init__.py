@@ -38,6 +38,8 @@ silently keep a kernel that no longer matches its arithmetic.
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 from dataclasses import dataclass, field
 from typing import ClassVar
 
@@ -148,7 +150,12 @@ class _Kernels:
 
     def paths(self) -> dict[str, str]:
         """Role -> ``"module:function"`` of every kernel given."""
-        return {name: value for name, value in self.__dict__.items()
+        return dict(self._paths)
+
+    @functools.cached_property
+    def _paths(self) -> dict[str, str]:     # a frozen description: found once (every run asks)
+        given = ((f.name, getattr(self, f.name)) for f in dataclasses.fields(self))
+        return {name: value for name, value in given
                 if not name.endswith("reads") and value is not None}
 
     def missing(self, cls: type) -> str | None:
