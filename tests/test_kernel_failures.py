@@ -74,7 +74,7 @@ def test_a_term_kernel_raising_in_the_step_loop_fails_the_run(references, thread
     assert compiled.place == "controller.terms.leader_velocity"
     assert compiled.what == "ValueError: gain above 1"
     assert str(compiled) == str(on_numpy)
-    assert isinstance(compiled.__cause__, ValueError)    # the kernel's own, for --debug
+    assert isinstance(compiled.__cause__, ValueError)    # the numpy method's, for --debug
     assert "Exception ignored" not in capfd.readouterr().err     # raised, not printed
 
 
@@ -92,6 +92,16 @@ def test_a_step_loop_raise_is_named_before_the_metric_that_would_raise_after(ref
     scenario, model = model_with(fail=True)     # the metric raises at the end of every row
     compiled, on_numpy = failures(model, params_for(scenario, references, [2.0, 0.5]), 1)
     assert compiled.place == on_numpy.place == "controller.terms.leader_velocity"
+
+
+def test_a_row_that_raised_after_its_step_loop_is_the_one_named(references):
+    """Row 0's metric raises in the driver; row 1 (whose term would raise) never starts."""
+    scenario, model = model_with(fail=True)
+    params = params_for(scenario, references, [0.5, 2.0])
+    with pytest.raises(PluginFailure) as caught:
+        fast.run(model, params, threads=1)
+    assert caught.value.place == f"metrics[{len(model.metrics) - 1}]"
+    assert isinstance(caught.value.__cause__, ArithmeticError)
 
 
 def test_a_helper_in_another_module_is_named_by_its_component(references):

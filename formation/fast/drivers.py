@@ -119,24 +119,36 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
             driver_error = exc
     unfinished = np.flatnonzero(out_ints[:, generate.O_REASON] == frame.UNFINISHED)
     if driver_error is not None or unfinished.size:
-        error = reported.errors[0] if reported.errors else driver_error
-        failure = _failure(model, params, slots, unfinished, error, error is not driver_error)
-        if failure is error:
-            raise error
-        raise failure from error
+        _raise_failure(model, params, slots, unfinished, reported.errors, driver_error)
     return _outcome(model, out_values, out_ints)
 
 
+def _raise_failure(model, params, slots, unfinished, reported: list, driver_error) -> None:
+    """Raise what a run in which a kernel (or the driver) raised raises (:func:`_failure`)."""
+    error = reported[0] if reported else driver_error
+    failure, from_numpy = _failure(model, params, slots, unfinished, error,
+                                   error is not driver_error)
+    if driver_error is not None and driver_error is not error:
+        failure.add_note(f"the driver raised too: {raised.describe(driver_error)}")
+    if failure is error:
+        raise error
+    if from_numpy:         # caused by the plug-in's numpy method (a Python traceback to read)
+        raise failure
+    raise failure from error
+
+
 def _failure(model: Model, params: CandidateParams, slots, unfinished, error,
-             in_step_loop: bool) -> BaseException:
-    """What a run in which ``error`` was raised (in the step loop, or in the driver) raises.
+             in_step_loop: bool) -> tuple[BaseException, bool]:
+    """What a run in which ``error`` was raised (in the step loop, or in the driver) raises,
+    and whether it is the numpy backend's.
 
     The numpy backend's :class:`~formation.errors.PluginFailure` for the
     first unfinished candidate (the lowest row a thread started: rows are
-    taken in order, so it is one that failed), which names the component
-    exactly; failing that, the component whose kernel is the raise site;
-    failing that, a driver's exception as it is (not a kernel's), or, from
-    the step loop, a failure naming the raise site.
+    taken in order and a row is marked finished only after its last
+    kernel, so it is one that failed), which names the component exactly;
+    failing that, the component whose kernel is the raise site; failing
+    that, a driver's exception as it is (not a kernel's), or, from the step
+    loop, a failure naming the raise site.
     """
     from ..engine import run as run_numpy
 
@@ -145,15 +157,15 @@ def _failure(model: Model, params: CandidateParams, slots, unfinished, error,
         try:
             run_numpy(_candidate(model, row), params.subset(np.array([row])))
         except PluginFailure as numpy_failure:
-            return numpy_failure
+            return numpy_failure, True
         except Exception:               # numpy fails otherwise: the raise site names it
             pass
     named = raised.failure(slots, error)
     if named is not None:
-        return named
+        return named, False
     if error is not None and not in_step_loop:
-        return error                     # not a kernel's: the driver's own
-    return raised.unplaced(error)
+        return error, False              # not a kernel's: the driver's own
+    return raised.unplaced(error), False
 
 
 def _candidate(model: Model, row: int) -> Model:
@@ -200,6 +212,7 @@ def _drive(module, args: tuple, workers: int, out_values, out_ints,
     if workers <= 1:
         module.run_batch(counter, *args, out_values, out_ints)
         return
+    batch = out_ints.shape[0]
     errors = []
 
     def work():
@@ -207,13 +220,19 @@ def _drive(module, args: tuple, workers: int, out_values, out_ints,
         try:
             module.run_batch(counter, *args, out_values, out_ints)
         except BaseException as exc:    # carried to the caller's thread
+            counter[0] = batch          # the other threads start no further row
             errors.append(exc)
+        finally:
+            reported.leave()
 
     threads = [threading.Thread(target=work) for _ in range(workers - 1)]
     for thread in threads:
         thread.start()
     try:
         module.run_batch(counter, *args, out_values, out_ints)
+    except BaseException as exc:        # an interrupt too: stop the workers soon
+        counter[0] = batch
+        errors.insert(0, exc)
     finally:
         for thread in threads:
             thread.join()

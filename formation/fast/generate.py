@@ -355,15 +355,16 @@ def _simulate_one(slots, local, dim) -> list[str]:
     metrics = [k for k, s in enumerate(slots) if s.role == "metric"]
     out += [f"    settled = {local[settling, 'done']}(D{settling}, T{settling}, S{settling}) "
             f"and reason < 0",
-            f"    out_ints[b, {O_SETTLED}] = 1 if settled else 0",
-            f"    out_ints[b, {O_REASON}] = reason",
-            f"    out_ints[b, {O_STEPS}] = steps",
             f"    out_values[b, 0] = ({local[settling, 'value']}(D{settling}, T{settling}, "
             f"S{settling}) if settled else np.nan)"]
     for m, k in enumerate(metrics):
         out.append(f"    out_values[b, {1 + m}] = {local[k, 'value']}(D{k}, T{k}, S{k})")
     out += [f"    out_values[b, {1 + len(metrics)}] = {local[settling, 'partial']}(D{settling}, "
-            f"T{settling}, S{settling})", ""]
+            f"T{settling}, S{settling})",
+            f"    out_ints[b, {O_SETTLED}] = 1 if settled else 0",
+            f"    out_ints[b, {O_STEPS}] = steps",
+            f"    out_ints[b, {O_REASON}] = reason      # last: the row is finished (no kernel "
+            f"raised)", ""]
     return out
 
 

@@ -61,6 +61,11 @@ class CallbackErrors:
         with _lock:
             self._threads.add(threading.get_ident())
 
+    def leave(self) -> None:
+        """The calling thread is no longer this run's (a thread's id may be reused)."""
+        with _lock:
+            self._threads.discard(threading.get_ident())
+
     def __enter__(self) -> "CallbackErrors":
         global _previous_hook
         with _lock:
