@@ -71,10 +71,9 @@ NUMPY_ONLY = {"olfati-vs-paper"}
 
 @needs_numba
 def test_every_other_bundled_scenario_runs_compiled():
-    supported = {name: fast.supports(formation.load_scenario(name).model)
-                 for name in formation.bundled_names()}
-    assert {name for name, ok in supported.items() if not ok} == NUMPY_ONLY
-    reasons = fast.unsupported(formation.load_scenario("olfati-vs-paper").model)
+    models = {name: formation.load_scenario(name).model for name in formation.bundled_names()}
+    assert {name for name, model in models.items() if not fast.supports(model)} == NUMPY_ONLY
+    reasons = fast.unsupported(models["olfati-vs-paper"])
     assert any("terms.lattice" in line and "OlfatiSaberAlpha has no kernels" in line
                for line in reasons)
 

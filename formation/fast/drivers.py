@@ -155,7 +155,7 @@ def _failure(model: Model, params: CandidateParams, slots, unfinished, error,
     if unfinished.size:
         row = int(unfinished[0])
         try:
-            run_numpy(_candidate(model, row), params.subset(np.array([row])))
+            run_numpy(_one_start(model, row), params.subset(np.array([row])))
         except PluginFailure as numpy_failure:
             return numpy_failure, True
         except Exception:               # numpy fails otherwise: the raise site names it
@@ -166,18 +166,6 @@ def _failure(model: Model, params: CandidateParams, slots, unfinished, error,
     if error is not None and not in_step_loop:
         return error, False              # not a kernel's: the driver's own
     return raised.unplaced(error), False
-
-
-def _candidate(model: Model, row: int) -> Model:
-    """``model`` with candidate ``row``'s initial state alone, when it holds one per candidate."""
-    import dataclasses
-
-    def pick(values):
-        values = np.asarray(values)
-        return values[row:row + 1] if values.ndim == 3 else values
-
-    return dataclasses.replace(model, initial_positions=pick(model.initial_positions),
-                               initial_velocities=pick(model.initial_velocities))
 
 
 def _first_call(module, args: tuple, out_values, out_ints) -> None:
@@ -278,14 +266,17 @@ def warmup(model: Model | None = None) -> float:
     return time.perf_counter() - start
 
 
-def _one_start(model: Model) -> Model:
-    """``model`` with one initial state for every candidate (the first, if it has several)."""
+def _one_start(model: Model, row: int = 0) -> Model:
+    """``model`` with one initial state (A, D) for every candidate: candidate ``row``'s, if it
+    holds one per candidate."""
     import dataclasses
 
-    positions = np.asarray(model.initial_positions)
-    velocities = np.asarray(model.initial_velocities)
-    return dataclasses.replace(model, initial_positions=positions.reshape(-1, *positions.shape[-2:])[0],
-                               initial_velocities=velocities.reshape(-1, *velocities.shape[-2:])[0])
+    def pick(values):
+        values = np.asarray(values)
+        return values[row] if values.ndim == 3 else values
+
+    return dataclasses.replace(model, initial_positions=pick(model.initial_positions),
+                               initial_velocities=pick(model.initial_velocities))
 
 
 def _probe_params(model: Model, slots) -> CandidateParams:

@@ -122,8 +122,8 @@ def failure(slots, error: BaseException | None) -> PluginFailure | None:
     """
     if error is None:
         return None
-    frames = _frames(error)
-    slot = _owner(slots, frames[:1])
+    site = _raise_site(error)
+    slot = None if site is None else _owner(slots, site[0], site[1])
     if slot is None:
         return None
     name = getattr(slot.component, "name", "") or type(slot.component).__name__
@@ -136,8 +136,8 @@ def unplaced(error: BaseException | None) -> PluginFailure:
     if error is None:
         return PluginFailure("the compiled step loop", "a kernel", "unknown",
                              "stopped without an exception numba reported (see stderr)")
-    frames = _frames(error)
-    where = f" (raised at {frames[0][0]}:{frames[0][2]} in {frames[0][1]})" if frames else ""
+    site = _raise_site(error)
+    where = "" if site is None else f" (raised at {site[0]}:{site[2]} in {site[1]})"
     return PluginFailure("the compiled loop", "a kernel", "unknown", describe(error) + where)
 
 
@@ -146,46 +146,38 @@ def describe(error: BaseException) -> str:
     return f"{type(error).__name__}: {error}".splitlines()[0]
 
 
-def _frames(error: BaseException) -> list[tuple[str, str, int]]:
-    """(file, function, line) of ``error``'s traceback, innermost first."""
-    frames, tb = [], error.__traceback__
-    while tb is not None:
-        code = tb.tb_frame.f_code
-        frames.append((code.co_filename, code.co_name, tb.tb_lineno))
+def _raise_site(error: BaseException) -> tuple[str, str, int] | None:
+    """(file, function, line) of the innermost frame of ``error``'s traceback (numba's holds
+    only the raise site), or ``None`` without a traceback."""
+    tb = error.__traceback__
+    if tb is None:
+        return None
+    while tb.tb_next is not None:
         tb = tb.tb_next
-    return frames[::-1]
+    return tb.tb_frame.f_code.co_filename, tb.tb_frame.f_code.co_name, tb.tb_lineno
 
 
-def _owner(slots, frames):
-    """The one slot with a kernel whose code is a frame's, or ``None`` (none, or several)."""
-    sites = {}
-    for slot in slots:
-        for path in slot.kernels.paths().values():
-            module_name, _, function = path.partition(":")
-            code = _code(sys.modules.get(module_name), function)
-            if code is not None:
-                sites.setdefault((code.co_filename, code.co_name), set()).add(id(slot))
-    by_id = {id(slot): slot for slot in slots}
-    for filename, function, _ in frames:
-        owners = sites.get((filename, function), set())
-        if len(owners) == 1:
-            return by_id[next(iter(owners))]
-    return None
+def _owner(slots, filename: str, function: str):
+    """The one slot with a kernel whose code is ``function`` in ``filename``, or ``None``
+    (none, or several)."""
+    owners = [slot for slot in slots
+              if any(_site(path) == (filename, function) for path in slot.kernels.paths().values())]
+    return owners[0] if len(owners) == 1 else None
 
 
-def _code(module, function: str):
-    """The code object of ``module.function`` (a numba dispatcher's Python function's)."""
-    target = getattr(module, function, None)
-    target = getattr(target, "py_func", target)
-    return getattr(target, "__code__", None)
+def _site(path: str) -> tuple[str, str] | None:
+    """(file, function name) of the kernel at ``"module:function"`` (a numba dispatcher's
+    Python function's code), or ``None`` if its module is not imported."""
+    module_name, _, function = path.partition(":")
+    target = getattr(sys.modules.get(module_name), function, None)
+    code = getattr(getattr(target, "py_func", target), "__code__", None)
+    return None if code is None else (code.co_filename, code.co_name)
 
 
 def _place(slots, slot) -> str:
     """``slot``'s place as the numpy path names it (``controller.terms.swirl``, ``metrics[0]``)."""
-    if slot.role in ("term", "filter"):
-        return slot.label if slot.label.startswith("controller.") else f"controller.{slot.label}"
-    if slot.role == "schedule":
-        return "controller.schedule"
+    if slot.role in ("term", "schedule"):         # the filter's label says controller already
+        return f"controller.{slot.label}"
     if slot.role == "metric":
         metrics = [s for s in slots if s.role == "metric"]
         return f"metrics[{next(i for i, s in enumerate(metrics) if s is slot)}]"
