@@ -45,6 +45,7 @@ LEADER_VELOCITY = np.array([5.0, 5.0])
 RADIUS, REACH, RING, MAX_ACC = 20.0, 30.0, 1.5, 2.0          # m, m, m, m/s^2
 MIN_SEPARATION, MIN_CLEARANCE, TOLERANCE = 2.0, 1.5, 0.05    # m, m, m/s
 CRUISE = np.array([0.5, 0.25, 0.5, 0.25, 0.0])               # k_ria, k_via, k_rvl, k_vvl, k_obs
+AGENTS = 4
 
 
 def avoidance_gains(x) -> np.ndarray:
@@ -142,10 +143,12 @@ def tight_one(x, r0, v0, steps):
 
     No metric beyond what the paper reports (settling time, the closest pair
     for the collision check) and the obstacle check; per-agent sums kept in
-    scalars, the leader's position in closed form. Returns (settling time or
-    nan, observed steps).
+    scalars, the leader's position in closed form, the paper's four agents a
+    constant (so that the compiler unrolls the loops over them, as it does
+    in the fast path's loop, generated for one agent count). Returns
+    (settling time or nan, observed steps).
     """
-    n = r0.shape[0]
+    n = AGENTS
     g0, g1, g2, g3, g4 = x[0], x[1] / 10.0, x[2] / 100.0, x[3] / 10.0, x[4]
     r, v, u = r0.copy(), v0.copy(), np.zeros((n, 2))
     rn, vn, un = np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2))
@@ -205,7 +208,9 @@ def tight_one(x, r0, v0, steps):
 
 @njit(cache=True)
 def tight_batch(X, r0, v0, steps, settling, observed):
-    """:func:`tight_one` for every design of ``X`` (B, 6)."""
+    """:func:`tight_one` for every design of ``X`` (B, 6), from ``r0``, ``v0`` (4, 2)."""
+    if r0.shape != (AGENTS, 2) or v0.shape != (AGENTS, 2):
+        raise ValueError("the tight loop is written for the paper's four agents in 2-D")
     for b in range(X.shape[0]):
         settling[b], observed[b] = tight_one(X[b], r0, v0, steps)
 

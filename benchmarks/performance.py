@@ -397,7 +397,8 @@ def main(argv=None) -> int:
           f"reused: {bool(fast.power_loop())}; load average {os.getloadavg()[0]:.2f}")
     print(f"kernels ready in {fast.warmup(scenario.model):.2f} s (numba cache); reference loop: "
           f"{best_of(1, lambda: check_reference(scenario))[0]:.2f} s to compile or load and "
-          f"reproduce 141.9 / 34.0 / 34.7 s")
+          f"reproduce 141.9 / 34.0 / 34.7 s; tight loop: "
+          f"{best_of(1, lambda: tight(scenario, designs[:1]))[0]:.2f} s to compile or load")
 
     repeat = 1 if quick else 3
     cost = [cost_row(scenario, designs[:2 if quick else 8], 1, repeat, True),

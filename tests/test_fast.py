@@ -19,6 +19,7 @@ import pytest
 
 import formation
 from formation import engine, fast
+from formation.fast import drivers
 from formation.backends import CompiledBackend, NumpyBackend, choose
 from formation.plugins.checks import AgentSeparation, FiniteState
 from formation.plugins.schedules import ConstantSchedule, HysteresisDistanceSwitch
@@ -173,6 +174,26 @@ def test_model_variants_agree(paper, name):
     model = replaced_models(paper)[name]
     a, b = both(model, paper.candidate_params(random_designs(paper, 8, seed=3)))
     assert_agree(a, b)
+
+
+@needs_numba
+def test_one_composition_gets_a_loop_per_agent_count(paper):
+    # the loop views its arrays with its layout's shapes written in (frame.layout_shapes):
+    # five agents of the paper's composition must not run in the four agents' loop
+    four = dataclasses.replace(paper.model, steps=1000)
+    fifth = four.initial_positions.mean(axis=0) + np.array([3.0, 3.0])    # 3.4 m from the rest
+    five = dataclasses.replace(
+        four, initial_positions=np.vstack([four.initial_positions, fifth]),
+        initial_velocities=np.vstack([four.initial_velocities, [5.0, 5.0]]))
+    params = paper.candidate_params(random_designs(paper, 8, seed=7))
+    outcomes = {}
+    for agents, model in ((4, four), (5, five)):
+        module, _ = drivers.loop_for(model)
+        assert module.SHAPE == (agents, 2)
+        outcomes[agents] = both(model, params)
+        assert_identical(*outcomes[agents])
+    assert not np.array_equal(outcomes[4][1].metrics["min_agent_distance"],
+                              outcomes[5][1].metrics["min_agent_distance"])
 
 
 @needs_numba

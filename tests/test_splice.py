@@ -2,6 +2,7 @@
 must mean what the phase functions meant, call by call, for every composition."""
 
 import ast
+import dataclasses
 import math
 import re
 
@@ -10,7 +11,7 @@ import pytest
 
 from formation import bundled_names, load_scenario
 from formation.fast import frame, generate
-from formation.fast.compose import compose
+from formation.fast.compose import compose, layout_of
 from formation.fast.splice import Phase, splice_calls
 
 CONTEXT = """def _context(t, r):
@@ -127,14 +128,16 @@ def compiled_compositions() -> list[str]:
 @pytest.mark.parametrize("order", ["paper", "standard"])
 @pytest.mark.parametrize("dim", [2, 3])
 def test_every_generated_loop_binds_only_its_own_names_and_prefixed_locals(name, order, dim):
-    slots, _ = compose(load_scenario(name).model)
-    module = ast.parse(generate.source(slots, order, dim))
+    model = load_scenario(name).model
+    slots, _ = compose(model)
+    layout = dataclasses.replace(layout_of(model), dim=dim)
+    module = ast.parse(generate.source(slots, order, layout))
     run = next(node for node in module.body if getattr(node, "name", "") == "_run")
     text = ast.unparse(run)
     assert not re.search(r"\b_(context|select|control|propagate|observe)\(", text)
     template = generate._RUN_HEAD + (generate._RUN_PAPER if order == "paper"
                                      else generate._RUN_STANDARD)
-    frame_lines = "\n".join(frame.read(bool(generate._flt(slots))))
+    frame_lines = "\n".join(frame.read(bool(generate._flt(slots)), {}))
     filled = template.format(order=order, F_DT=0, I_STEPS=0, REASON=0, frame=frame_lines,
                              views="", flt="", flt0="", flt1="", advance_flt="")
     own = _bound(ast.parse(filled.strip()))

@@ -45,7 +45,7 @@ def loop_for(model: Model):
     if problems:
         raise ValueError("the fast engine cannot run this model: " + "; ".join(problems)
                          + " (use engine='numpy')")
-    return loopfile.loop_module(slots, model.order, layout_of(model).dim), slots
+    return loopfile.loop_module(slots, model.order, layout_of(model)), slots
 
 
 def arguments(model: Model, slots, params: CandidateParams) -> tuple:
@@ -103,6 +103,9 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
                          f"got {threads}")
     module, slots = loop_for(model)
     args = arguments(model, slots, params)
+    if args[0].shape[1:] != module.SHAPE:   # the loop views its arrays by literal shapes
+        raise RuntimeError(f"the loop for {module.SHAPE} (agents, dimension) was given "
+                           f"initial states of shape {args[0].shape[1:]}")
     batch = params.batch
     out_values = np.empty((batch, 2 + len(model.metrics)))
     out_ints = np.zeros((batch, 3), dtype=np.int64)

@@ -97,12 +97,31 @@ def owners(has_filter: bool) -> str:
     return "(" + ", ".join(names) + ")"
 
 
-def read(has_filter: bool, indent: str = "    ") -> list[str]:
-    """The step loop's lines making its arrays (and ``pw``, ``sw``) from ``frame``."""
+def layout_shapes(agents: int, dim: int, obstacles: int) -> dict[str, tuple[int, ...]]:
+    """The shapes of the arrays a composition's layout fixes, by their names in the loop.
+
+    The step loop views these with the numbers themselves, not the frame's
+    shape slots: with the agent count and the dimension known to the
+    compiler, LLVM unrolls the loops over agents and over components, and
+    the kernels' ``shape[1] == 3`` branches fold away (on the paper scenario
+    305 -> 205 ns a step, the numbers bit-identical). A loop is therefore
+    generated per layout, and the driver checks that the arrays it is given
+    have it (:func:`formation.fast.drivers.run`).
+    """
+    return {"state": (6, agents, dim), "sat": (2, agents), "leader": (4, dim),
+            "od": (obstacles, agents), "odir": (obstacles, agents, dim),
+            "radii": (obstacles,), "passed": (obstacles,), "flt": (2, 4, agents)}
+
+
+def read(has_filter: bool, shapes: dict, indent: str = "    ") -> list[str]:
+    """The step loop's lines making its arrays (and ``pw``, ``sw``) from ``frame``; an array
+    named in ``shapes`` (:func:`layout_shapes`) gets that shape, the others the frame's."""
     lines = [f"{indent}frame = _view(frame_pointer, ({size(has_filter)},), np.int64)"]
     for row, (name, dims, dtype, _) in enumerate(arrays(has_filter)):
         at = row * ROW
-        shape = ", ".join(f"frame[{at + 1 + d}]" for d in range(dims))
+        numbers = ([str(n) for n in shapes[name]] if name in shapes
+                   else [f"frame[{at + 1 + d}]" for d in range(dims)])
+        shape = ", ".join(numbers)
         lines.append(f"{indent}{name} = _view(frame[{at}], ({shape},), np.{dtype})")
     lines += [f"{indent}pw = (frame[{power_loop_slot(has_filter)}], power_work, power_call)",
               f"{indent}sw = (sum_stack, sum_left)"]

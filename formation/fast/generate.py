@@ -19,6 +19,7 @@ from __future__ import annotations
 import re
 
 from . import frame
+from ..kernels import Layout
 from .compose import Slot
 from .splice import Phase, splice_calls
 
@@ -369,6 +370,10 @@ def _simulate_one(slots, local, dim) -> list[str]:
 
 
 _DRIVERS = '''
+#: (agents, dimension) of the arrays the step loop views by literal shapes
+SHAPE = ({agents}, {dim})
+
+
 @compiled(DRIVER_CACHED)
 def run_batch(counter, positions, velocities, gains, fpar, ipar, offs, data, tunes, out_values,
               out_ints):
@@ -422,8 +427,11 @@ def step_address():
 '''
 
 
-def source(slots: list[Slot], order: str, dim: int) -> str:
-    """The generated module's source for ``slots`` in step ``order`` and dimension ``dim``."""
+def source(slots: list[Slot], order: str, layout: Layout) -> str:
+    """The generated module's source for ``slots`` in step ``order`` for ``layout``'s agent
+    count and dimension (its arrays' shapes are literals: :func:`frame.layout_shapes`)."""
+    dim = layout.dim
+    shapes = frame.layout_shapes(layout.agents, dim, layout.obstacles)
     imports, local = _imports(slots)
     description = "\n".join(f"{s.label}: {type(s.component).__module__}."
                             f"{type(s.component).__qualname__}" for s in slots)
@@ -439,10 +447,11 @@ def source(slots: list[Slot], order: str, dim: int) -> str:
                  advance_flt="\n        _advance_rows(flt)" if has else "")
     run = (_RUN_HEAD + body).format(order=order, F_DT=F_DT, I_STEPS=I_STEPS,
                                     REASON=frame.reason_slot(has),
-                                    frame="\n".join(frame.read(has)),
+                                    frame="\n".join(frame.read(has, shapes)),
                                     views="\n".join(_slices(range(len(slots)))), **calls)
     parts.append(splice_calls(run, {p.name: p for p in phases}))
     parts += [""] + _simulate_one(slots, local, dim)
-    parts.append(_DRIVERS.format(O_REASON=O_REASON, UNFINISHED=frame.UNFINISHED))
+    parts.append(_DRIVERS.format(O_REASON=O_REASON, UNFINISHED=frame.UNFINISHED,
+                                 agents=layout.agents, dim=dim))
     parts.append(_STEP_ADDRESS)
     return _drop_unused_views("\n".join(parts))

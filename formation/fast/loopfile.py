@@ -2,10 +2,12 @@
 
 :func:`loop_module` writes the source of a composition's loop
 (:func:`formation.fast.generate.source`) to a file in the user's cache
-directory and imports it. The file name covers the composition, the source
-of every module whose code is compiled in (the plug-ins' kernel modules and
-every Python file beside them, :mod:`formation.kernels`' helpers, the
-generator and this module), and numba's, numpy's and Python's versions;
+directory and imports it. The file name covers the composition and its
+layout (agent count, dimension and obstacles, literals in the source), the
+source of every module whose code is compiled in (the plug-ins' kernel
+modules and every Python file beside them, :mod:`formation.kernels`'
+helpers, the generator and this module), and numba's, numpy's and Python's
+versions;
 numba's disk cache then keys the compiled code on that file. A file lock
 serialises the first compile of a file across processes: the second process
 loads what the first compiled.
@@ -20,6 +22,7 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
+from ..kernels import Layout
 from .compose import Slot
 from .generate import source
 
@@ -50,7 +53,7 @@ def _sources(modules) -> list[Path]:
     return sorted(files)
 
 
-def digest(slots: list[Slot], order: str, dim: int, text: str) -> str:
+def digest(slots: list[Slot], text: str) -> str:
     """sha256 of the source, every module compiled into it, and the versions involved."""
     import numba
     import numpy
@@ -86,17 +89,19 @@ _MODULES: dict[str, object] = {}
 _BY_COMPOSITION: dict[tuple, object] = {}
 
 
-def loop_module(slots: list[Slot], order: str, dim: int):
-    """The imported generated module of this composition (written on first use).
+def loop_module(slots: list[Slot], order: str, layout: Layout):
+    """The imported generated module of this composition for ``layout``'s agent count and
+    dimension (written on first use).
 
     Returns the module; ``module.LOCK`` is the path of its lock file (held around a first
     compile).
     """
-    composition = (tuple(slot.signature() for slot in slots), order, dim)
+    composition = (tuple(slot.signature() for slot in slots), order, layout.agents,
+                   layout.dim, layout.obstacles)
     if composition in _BY_COMPOSITION:     # the source and its digest once per process
         return _BY_COMPOSITION[composition]
-    text = source(slots, order, dim)
-    key = digest(slots, order, dim, text)
+    text = source(slots, order, layout)
+    key = digest(slots, text)
     if key in _MODULES:
         _BY_COMPOSITION[composition] = _MODULES[key]
         return _MODULES[key]
