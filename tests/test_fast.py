@@ -481,6 +481,30 @@ def test_a_mixin_override_loses_the_inherited_kernels():
     resolve(LeaderVelocityMatch(), TermKernels, Layout(4, 2, 1, 0.1))   # the built-in keeps them
 
 
+class _LaterPatched(LeaderVelocityMatch):
+    pass
+
+
+def test_a_method_patched_after_a_first_check_loses_the_kernels(monkeypatch):
+    # the class check is remembered per class (every run composes its model): a numpy method
+    # patched in later, or kernels taken away, must be seen on the next check
+    from formation.kernels import Layout, NoKernel, TermKernels, resolve
+
+    layout = Layout(4, 2, 1, 0.1)
+    resolve(_LaterPatched(), TermKernels, layout)
+    def doubled(self, ctx, params):
+        return 2.0 * LeaderVelocityMatch.acceleration(self, ctx, params)
+
+    monkeypatch.setattr(_LaterPatched, "acceleration", doubled, raising=False)
+    with pytest.raises(NoKernel, match="overrides acceleration"):
+        resolve(_LaterPatched(), TermKernels, layout)
+    monkeypatch.undo()
+    resolve(_LaterPatched(), TermKernels, layout)
+    monkeypatch.setattr(_LaterPatched, "kernels", None, raising=False)
+    with pytest.raises(NoKernel, match="has no kernels"):
+        resolve(_LaterPatched(), TermKernels, layout)
+
+
 def test_loop_vectorizer_is_off_only_while_a_loop_compiles():
     import numba
     from numba.core.compiler_lock import global_compiler_lock

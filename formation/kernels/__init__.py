@@ -316,6 +316,52 @@ def _defining_class(cls: type, name: str) -> type | None:
     return None
 
 
+#: (class, its MRO, the description expected, its kernels, its mirrored methods) -> why the
+#: class cannot use its kernels, or None: every run composes its model, and checking a class
+#: walks its MRO once per mirrored method
+_CLASS_CHECKS: dict[tuple, str | None] = {}
+
+
+def _why_not(cls: type, spec, expected: type) -> str | None:
+    """Why ``cls`` cannot run on its kernels ``spec`` (a description of type ``expected``)."""
+    name = f"{cls.__module__}.{cls.__qualname__}"
+    if spec is None:
+        return f"{name} has no kernels"
+    if not isinstance(spec, expected):
+        return f"{name}.kernels is a {type(spec).__name__}, expected {expected.__name__}"
+    owner = _defining_class(cls, "kernels")
+    mro = cls.__mro__
+    for method in spec.mirrors:
+        defined = _defining_class(cls, method)
+        # anything ahead of the kernels' class in the MRO (a subclass, or a mixin) overrides it
+        if defined is not None and mro.index(defined) < mro.index(owner):
+            return (f"{name} overrides {method}() of {owner.__qualname__} without "
+                    f"kernels of its own (the inherited ones no longer match)")
+    unknown = [r for r in (*spec.reads, *getattr(spec, "prepare_reads", ()))
+               if r not in spec.readable]
+    if unknown:
+        return (f"{name}.kernels reads {', '.join(map(repr, unknown))}, which "
+                f"{expected.__name__} cannot read")
+    if not spec.paths() or any(not path for path in spec.paths().values()):
+        return f"{name}.kernels names no kernel for a required role"
+    why = spec.missing(cls)
+    return None if why is None else f"{name} {why}"
+
+
+def _class_check(cls: type, expected: type) -> str | None:
+    """:func:`_why_not`, remembered while the class, its kernels and its methods are the same."""
+    spec = getattr(cls, "kernels", None)
+    mirrored = tuple(getattr(cls, m, None) for m in getattr(spec, "mirrors", ()))
+    key = (cls, cls.__mro__, expected, spec, mirrored)
+    try:
+        return _CLASS_CHECKS[key]
+    except KeyError:
+        why = _CLASS_CHECKS[key] = _why_not(cls, spec, expected)
+        return why
+    except TypeError:           # an unhashable description (not frozen): checked every time
+        return _why_not(cls, spec, expected)
+
+
 def resolve(component, expected: type, layout: Layout) -> tuple[_Kernels, Packed]:
     """The kernels of ``component`` and its packed numbers, or :class:`NoKernel` saying why not.
 
@@ -328,30 +374,10 @@ def resolve(component, expected: type, layout: Layout) -> tuple[_Kernels, Packed
     layout : Layout
     """
     cls = type(component)
-    spec = getattr(cls, "kernels", None)
-    name = f"{cls.__module__}.{cls.__qualname__}"
-    if spec is None:
-        raise NoKernel(f"{name} has no kernels")
-    if not isinstance(spec, expected):
-        raise NoKernel(f"{name}.kernels is a {type(spec).__name__}, expected {expected.__name__}")
-    owner = _defining_class(cls, "kernels")
-    mro = cls.__mro__
-    for method in spec.mirrors:
-        defined = _defining_class(cls, method)
-        # anything ahead of the kernels' class in the MRO (a subclass, or a mixin) overrides it
-        if defined is not None and mro.index(defined) < mro.index(owner):
-            raise NoKernel(f"{name} overrides {method}() of {owner.__qualname__} without "
-                           f"kernels of its own (the inherited ones no longer match)")
-    unknown = [r for r in (*spec.reads, *getattr(spec, "prepare_reads", ()))
-               if r not in spec.readable]
-    if unknown:
-        raise NoKernel(f"{name}.kernels reads {', '.join(map(repr, unknown))}, which "
-                       f"{expected.__name__} cannot read")
-    if not spec.paths() or any(not path for path in spec.paths().values()):
-        raise NoKernel(f"{name}.kernels names no kernel for a required role")
-    why = spec.missing(cls)
+    why = _class_check(cls, expected)
     if why is not None:
-        raise NoKernel(f"{name} {why}")
+        raise NoKernel(why)
+    spec, name = cls.kernels, f"{cls.__module__}.{cls.__qualname__}"
     packed = component.kernel_pack(layout)
     if not isinstance(packed, Packed):
         raise NoKernel(f"{name}.kernel_pack returned {type(packed).__name__}, expected Packed")
