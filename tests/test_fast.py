@@ -20,6 +20,7 @@ import pytest
 import formation
 from formation import engine, fast
 from formation.fast import drivers
+from formation.fast.compose import compose
 from formation.backends import CompiledBackend, NumpyBackend, choose
 from formation.plugins.checks import AgentSeparation, FiniteState
 from formation.plugins.schedules import ConstantSchedule, HysteresisDistanceSwitch
@@ -194,6 +195,26 @@ def test_one_composition_gets_a_loop_per_agent_count(paper):
         assert_identical(*outcomes[agents])
     assert not np.array_equal(outcomes[4][1].metrics["min_agent_distance"],
                               outcomes[5][1].metrics["min_agent_distance"])
+
+
+@needs_numba
+def test_initial_states_of_another_shape_are_refused(paper, monkeypatch):
+    # the loop views its arrays by literal shapes: another shape must never reach it
+    four = dataclasses.replace(paper.model, steps=100)
+    params = paper.candidate_params(random_designs(paper, 2, seed=8))
+    short = dataclasses.replace(four, initial_velocities=four.initial_velocities[:3])
+    with pytest.raises(ValueError, match=r"initial velocities of shape \(3, 2\) for positions"):
+        fast.run(short, params)
+    module, _ = drivers.loop_for(four)
+    three = dataclasses.replace(four, initial_positions=four.initial_positions[:3],
+                                initial_velocities=four.initial_velocities[:3])
+    args = drivers.arguments(three, drivers.loop_for(three)[1], params)
+    with pytest.raises(ValueError, match="another shape"):     # the driver itself refuses
+        module.run_batch(np.zeros(1, dtype=np.int64), *args, np.empty((2, 8)),
+                         np.zeros((2, 3), dtype=np.int64))
+    monkeypatch.setattr(drivers, "loop_for", lambda model: (module, compose(model)[0]))
+    with pytest.raises(ValueError, match=r"the loop for \(4, 2\)"):
+        fast.run(three, params)
 
 
 @needs_numba

@@ -152,4 +152,7 @@ def initial_states(model: Model, batch: int) -> tuple[np.ndarray, np.ndarray]:
     if positions.shape[0] != batch or velocities.shape[0] != batch:
         raise ValueError(f"initial state holds {positions.shape[0]} candidates, the parameters "
                          f"{batch}")
+    if velocities.shape != positions.shape:
+        raise ValueError(f"initial velocities of shape {velocities.shape[1:]} for positions of "
+                         f"shape {positions.shape[1:]} (agents, dimension)")
     return positions, velocities

@@ -104,8 +104,8 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
     module, slots = loop_for(model)
     args = arguments(model, slots, params)
     if args[0].shape[1:] != module.SHAPE:   # the loop views its arrays by literal shapes
-        raise RuntimeError(f"the loop for {module.SHAPE} (agents, dimension) was given "
-                           f"initial states of shape {args[0].shape[1:]}")
+        raise ValueError(f"the loop for {module.SHAPE} (agents, dimension) was given "
+                         f"initial states of shape {args[0].shape[1:]}")
     batch = params.batch
     out_values = np.empty((batch, 2 + len(model.metrics)))
     out_ints = np.zeros((batch, 3), dtype=np.int64)

@@ -103,10 +103,10 @@ def layout_shapes(agents: int, dim: int, obstacles: int) -> dict[str, tuple[int,
     The step loop views these with the numbers themselves, not the frame's
     shape slots: with the agent count and the dimension known to the
     compiler, LLVM unrolls the loops over agents and over components, and
-    the kernels' ``shape[1] == 3`` branches fold away (on the paper scenario
-    305 -> 205 ns a step, the numbers bit-identical). A loop is therefore
-    generated per layout, and the driver checks that the arrays it is given
-    have it (:func:`formation.fast.drivers.run`).
+    the kernels' ``shape[1] == 3`` branches fold away (the numbers
+    bit-identical; docs/architecture.md, "The compiled path"). A loop is
+    therefore generated per layout; the driver allocates by the same numbers
+    and refuses initial states of another shape.
     """
     return {"state": (6, agents, dim), "sat": (2, agents), "leader": (4, dim),
             "od": (obstacles, agents), "odir": (obstacles, agents, dim),

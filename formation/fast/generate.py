@@ -310,12 +310,12 @@ _RUN_STANDARD = '''        if step > 0:
 '''
 
 
-def _simulate_one(slots, local, dim) -> list[str]:
+def _simulate_one(slots, local, layout) -> list[str]:
     n = len(slots)
     out = ["@compiled(ONE_RUN_INLINE)",
            "def simulate_one(b, positions, velocities, gains, fpar, ipar, offs, data, tunes, "
            "out_values, out_ints):",
-           "    n_agents = positions.shape[1]",
+           f"    n_agents = {layout.agents}",
            f"    n_obs = {sum(s.role == 'obstacle' for s in slots)}",
            "    tune = tunes[b]",
            f"    state_all = _zeros(offs[2, {n}])",
@@ -324,7 +324,7 @@ def _simulate_one(slots, local, dim) -> list[str]:
     for k, slot in enumerate(slots):
         if (k, "start") in local:
             out.append(f"    {local[k, 'start']}(D{k}, T{k}, S{k})")
-    out += ["    dim = positions.shape[2]",
+    out += [f"    dim = {layout.dim}",
             "    state = _zeros(6 * n_agents * dim).reshape((6, n_agents, dim))",
             "    for i in range(n_agents):",
             "        for d in range(dim):",
@@ -379,6 +379,8 @@ def run_batch(counter, positions, velocities, gains, fpar, ipar, offs, data, tun
               out_ints):
     """Take candidates one at a time from ``counter`` until none is left; several threads
     may run this at once on the same arguments (it holds no GIL): a dynamic balance."""
+    if positions.shape[1:] != SHAPE or velocities.shape != positions.shape:
+        raise ValueError("initial states of another shape than the loop's (SHAPE)")
     batch = positions.shape[0]
     while True:
         b = fetch_add(counter, 0, 1)
@@ -450,7 +452,7 @@ def source(slots: list[Slot], order: str, layout: Layout) -> str:
                                     frame="\n".join(frame.read(has, shapes)),
                                     views="\n".join(_slices(range(len(slots)))), **calls)
     parts.append(splice_calls(run, {p.name: p for p in phases}))
-    parts += [""] + _simulate_one(slots, local, dim)
+    parts += [""] + _simulate_one(slots, local, layout)
     parts.append(_DRIVERS.format(O_REASON=O_REASON, UNFINISHED=frame.UNFINISHED,
                                  agents=layout.agents, dim=dim))
     parts.append(_STEP_ADDRESS)

@@ -85,7 +85,8 @@ def _locked(path: Path):
 
 
 _MODULES: dict[str, object] = {}
-#: composition (every slot's role, kernels and reads; the step order; the dimension) -> module
+#: composition (every slot's role, kernels and reads; the step order; the layout's agents,
+#: dimension and obstacles) -> module
 _BY_COMPOSITION: dict[tuple, object] = {}
 
 
