@@ -137,5 +137,3 @@ class StepContext:
 def column(values: np.ndarray) -> np.ndarray:
     """Reshape per-candidate values ``(B,)`` to ``(B, 1, 1)`` for broadcasting."""
     return values[:, None, None]
-
-

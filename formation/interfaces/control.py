@@ -134,8 +134,6 @@ class Limits(Component, ABC):
         return velocities
 
 
-
-
 class SafetyFilter(Component, ABC):
     """Changes the controller's summed command as little as needed to keep the agents safe.
 

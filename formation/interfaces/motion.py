@@ -193,5 +193,3 @@ class Obstacle(Component, ABC):
 def _row_of(params: Params, k: int) -> dict[str, np.ndarray]:
     """Row ``k`` of every array of ``params``, as a batch of one."""
     return {name: values[k:k + 1] for name, values in params.items()}
-
-

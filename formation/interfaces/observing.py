@@ -86,5 +86,3 @@ class SettlingMetric(Metric, ABC):
     def error(self, positions: np.ndarray, velocities: np.ndarray, leader_position: np.ndarray,
               leader_velocity: np.ndarray) -> np.ndarray:
         """Formation error, shape ``(...,)`` for arrays ``(..., A, D)`` / ``(..., D)``."""
-
-
