@@ -10,16 +10,14 @@ declares the design vector. Loading checks every field; an error names
 from __future__ import annotations
 
 import copy
-import functools
 import math
 import os
 from importlib import resources
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
-from .design import DesignMap, DesignVariable
+from .design import DesignVariable
 from .design_section import parse_design, resolve_design_targets
 from .engine import ORDERS, CandidateParams, Model
 from .errors import FormationTypeError, ScenarioError
@@ -29,10 +27,13 @@ from .interfaces import SettlingMetric
 from .objective import parse_objective
 from .overrides import apply_overrides, split_path
 from .params import REQUIRED, Param
+from .scenario_sections import (check_dim, component_list, components, default_metrics,
+                                located, parse_controller, parse_filter, parse_metrics,
+                                parse_references, plain, required_metrics)
 from .suggest import suggest
 from .uncertainty import inline_samples, parse_uncertainty
 from .validate import Where
-from .yamlio import LocatedDict, LocatedList, decode, load_text, read_file
+from .yamlio import LocatedDict, decode, load_text, read_file
 
 SECTIONS = ("name", "description", "time", "agents", "dynamics", "leader", "obstacles",
             "controller", "limits", "checks", "settling", "metrics", "design", "objective",
@@ -53,28 +54,6 @@ AGENTS = (
 )
 MAX_STEPS = 100_000_000
 """Longest run, in steps: beyond it a horizon is almost certainly a typo."""
-DEFAULTS_FILE = "_defaults.yaml"
-"""The defaults that name plug-ins (default and required metrics), data bundled beside the
-scenarios (``scenarios/_defaults.yaml``): the core names no built-in plug-in."""
-
-
-@functools.cache
-def _defaults() -> tuple[tuple[str, ...], dict[str, str]]:
-    source = f"{DEFAULTS_FILE} (bundled)"
-    ref = resources.files("formation.scenarios") / DEFAULTS_FILE
-    tree = load_text(decode(ref.read_bytes(), source), source)
-    return tuple(str(k) for k in tree["metrics"]), {str(k): str(v) for k, v in tree["required"].items()}
-
-
-def default_metrics() -> tuple[str, ...]:
-    """Kinds of the metrics a scenario without a ``metrics:`` section measures, in order."""
-    return _defaults()[0]
-
-
-def required_metrics() -> dict[str, str]:
-    """Result name -> metric kind of the metrics every scenario measures (added when missing)."""
-    return dict(_defaults()[1])
-
 
 def __getattr__(name):  # DEFAULT_METRICS and REQUIRED_METRICS, as before, read from the data
     if name == "DEFAULT_METRICS":
@@ -120,7 +99,7 @@ class Scenario:
                  uncertainty=None):
         self.name = name
         self.source = source
-        self._tree = _plain(tree)
+        self._tree = plain(tree)
         self.model = model
         self.modes = tuple(modes)
         self.gains = freeze(gains)
@@ -162,7 +141,7 @@ class Scenario:
         >>> coarse.model.dt, paper.model.dt
         (0.05, 0.1)
         """
-        tree = _located(self.tree)  # so an error on an overridden value names --set, not a line
+        tree = located(self.tree)  # so an error on an overridden value names --set, not a line
         apply_overrides(tree, overrides)
         return build(tree, self.source)
 
@@ -332,17 +311,17 @@ def build(tree: LocatedDict, source: str) -> Scenario:
 
     dynamics, _ = w.component(tree, "dynamics", "dynamics", "dynamics")
     leader, leader_node = w.component(tree, "leader", "leader", "leaders")
-    _check_dim(w, leader_node, "leader", leader, dim)
-    obstacles = _list_of(w, tree, "obstacles", "obstacles", dim)
-    terms, schedule, gains = _controller(w, tree)
+    check_dim(w, leader_node, "leader", leader, dim)
+    obstacles = component_list(w, tree, "obstacles", "obstacles", dim)
+    terms, schedule, gains = parse_controller(w, tree)
     limits, _ = w.component(tree, "limits", "limits", "limits")
-    safety = _filter(w, tree, limits, dynamics, dt)
-    checks = [c for c, _ in _components(w, tree, "checks", "checks")]
+    safety = parse_filter(w, tree, limits, dynamics, dt)
+    checks = [c for c, _ in components(w, tree, "checks", "checks")]
     settling, settling_node = w.component(tree, "settling", "settling", "metrics")
     if not isinstance(settling, SettlingMetric):
         raise w.error(settling_node, "kind", "settling.kind", "expected a settling metric "
                       "(paper-settling, hold-band-settling or another SettlingMetric)")
-    metrics = _metrics(w, tree, safety)
+    metrics = parse_metrics(w, tree, safety)
     positions, velocities = build_initial(w, agents, count, dim, leader)
     ratio = horizon / dt
     if not ratio <= MAX_STEPS:  # also an overflow to inf (a subnormal dt)
@@ -354,7 +333,7 @@ def build(tree: LocatedDict, source: str) -> Scenario:
     design = parse_design(w, tree, model, schedule.modes)
     resolve_design_targets(w, tree, model, gains, design, schedule.modes)
     objective = parse_objective(w, tree, [m.result_name for m in model.all_metrics])
-    references = _references(w, tree, design)
+    references = parse_references(w, tree, design)
     uncertainty = parse_uncertainty(w, tree, {v.sets for v in design.variables})
     if objective.robust is not None and uncertainty is None:
         raise w.error(tree["objective"], "robust", "objective.robust", "a robust objective needs "
@@ -363,169 +342,3 @@ def build(tree: LocatedDict, source: str) -> Scenario:
                     references, uncertainty)
 
 
-def _check_dim(w: Where, node, path, component, dim) -> None:
-    for p in component.params:
-        if p.kind == "vector" and p.name in node and len(node[p.name]) != dim:
-            raise w.error(node, p.name, f"{path}.{p.name}", f"expected {dim} components "
-                          f"(agents.dim), got {len(node[p.name])}")
-        if p.kind == "vectors" and p.name in node:
-            for i, item in enumerate(node[p.name]):
-                if len(item) != dim:
-                    raise w.error(node[p.name], i, f"{path}.{p.name}[{i}]",
-                                  f"expected {dim} components (agents.dim), got {len(item)}")
-
-
-def _components(w: Where, tree, key, group):
-    items = w.sequence(tree, key, key, required=False)
-    if items is None:
-        return []
-    return [w.component(items, i, f"{key}[{i}]", group) for i in range(len(items))]
-
-
-def _list_of(w: Where, tree, key, group, dim):
-    built = []
-    for i, (component, node) in enumerate(_components(w, tree, key, group)):
-        if group == "obstacles":
-            center = node.get("center")
-            if isinstance(center, list) and len(center) != dim:
-                raise w.error(node, "center", f"{key}[{i}].center",
-                              f"expected {dim} components (agents.dim), got {len(center)}")
-        built.append(component)
-    return built
-
-
-def _metrics(w: Where, tree, safety=None):
-    if "metrics" in tree:
-        metrics = [m for m, _ in _components(w, tree, "metrics", "metrics")]
-    else:
-        from .registry import registry
-
-        metrics = [registry().get("metrics", kind)() for kind in default_metrics()]
-    names = [m.result_name for m in metrics]
-    for result, kind in required_metrics().items():
-        if result not in names:
-            from .registry import registry
-
-            metrics.append(registry().get("metrics", kind)())
-    if safety is not None:  # what the filter did is reported whenever there is one
-        from .registry import registry
-
-        names = [m.result_name for m in metrics]
-        for kind in safety.report_metrics:
-            cls = registry().get("metrics", kind)
-            if cls.result_name not in names:
-                metrics.append(cls())
-    seen = set()
-    for i, metric in enumerate(metrics):
-        if metric.result_name in seen or metric.result_name == "settling_time":
-            raise w.error(tree.get("metrics", tree), i, f"metrics[{i}]",
-                          f"metric {metric.result_name!r} is given twice (the settling "
-                          f"metric is set in settling)")
-        seen.add(metric.result_name)
-    return metrics
-
-
-def _controller(w: Where, tree):
-    node = w.mapping(tree, "controller", "controller")
-    w.keys(node, "controller", ["terms", "schedule", "gains", "filter"])
-    terms_node = w.mapping(node, "terms", "controller.terms")
-    terms = {}
-    for term_id in terms_node:
-        if not isinstance(term_id, str) or not term_id.isidentifier():
-            raise w.error(terms_node, term_id, f"controller.terms.{term_id}",
-                          "expected a term id made of letters, digits and underscores")
-        terms[term_id], _ = w.component(terms_node, term_id, f"controller.terms.{term_id}", "terms")
-    schedule, _ = w.component(node, "schedule", "controller.schedule", "schedules")
-    gains = _gain_table(w, node, terms, schedule.modes)
-    return terms, schedule, gains
-
-
-def _filter(w: Where, tree, limits, dynamics, dt):
-    """The safety filter of ``controller.filter`` (absent or null: none), attached to its neighbours."""
-    node = tree.get("controller")
-    if not isinstance(node, dict) or node.get("filter") is None:
-        return None
-    safety, filter_node = w.component(node, "filter", "controller.filter", "filters")
-    try:
-        safety.attach(limits, dynamics, dt)
-    except ValueError as exc:
-        message = str(exc)
-        field, _, rest = message.partition(": ")
-        if field in {p.name for p in safety.params} and rest:
-            raise w.error(filter_node, field if field in filter_node else "kind",
-                          f"controller.filter.{field}", rest) from None
-        raise w.error(node, "filter", "controller.filter",
-                      f"{safety.display_name()}: {message}") from None
-    return safety
-
-
-def _gain_table(w: Where, node, terms, modes):
-    table_node = w.mapping(node, "gains", "controller.gains")
-    w.keys(table_node, "controller.gains", modes)
-    table = {}
-    for mode in modes:
-        path = f"controller.gains.{mode}"
-        if mode not in table_node:
-            raise w.error(table_node, mode, path, f"required gain set of mode {mode!r} is missing "
-                          f"(the schedule's modes: {', '.join(modes)})")
-        mode_node = w.mapping(table_node, mode, path)
-        with_gains = [t for t, term in terms.items() if term.gain_params()]
-        w.keys(mode_node, path, with_gains)
-        table[mode] = {}
-        for term_id in with_gains:
-            table[mode][term_id] = _term_gains(w, mode_node, term_id, terms[term_id], f"{path}.{term_id}")
-    return table
-
-
-def _term_gains(w: Where, mode_node, term_id, term, path):
-    declared = term.gain_params()
-    if term_id not in mode_node:
-        return {p.name: None for p in declared}  # must then be set by the design
-    value = mode_node[term_id]
-    if isinstance(value, dict):
-        w.keys(value, path, [p.name for p in declared])
-        return {p.name: w.field(value, p, path) if p.name in value else None for p in declared}
-    if len(declared) != 1:
-        raise w.error(mode_node, term_id, path, "expected a mapping of gains: "
-                      + ", ".join(p.name for p in declared))
-    try:
-        return {declared[0].name: declared[0].check(value)}
-    except ValueError as exc:
-        raise w.error(mode_node, term_id, path, str(exc)) from None
-
-
-def _references(w: Where, tree, design: DesignMap) -> list[dict]:
-    refs = []
-    label_p = Param("label", "-", "what the design vector is", REQUIRED, kind="str")
-    design_p = Param("design", "-", "raw design vector", REQUIRED, kind="vector")
-    for _, item, path in w.records(tree, "references", "references", ["label", "design", "published"]):
-        label = w.field(item, label_p, path)
-        vector = w.field(item, design_p, path)
-        if len(vector) != len(design):
-            raise w.error(item, "design", f"{path}.design",
-                          f"expected {len(design)} values ({', '.join(design.names)}), got {len(vector)}")
-        published = w.mapping(item, "published", f"{path}.published", required=False) or {}
-        for key, value in published.items():
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
-                raise w.error(published, key, f"{path}.published.{key}", f"expected a number, got {value!r}")
-        refs.append({"label": label, "design": vector, "published": dict(published)})
-    return refs
-
-
-def _located(value: Any) -> Any:
-    """Plain data as the loader's located containers, without lines (overrides then mark theirs)."""
-    if isinstance(value, dict):
-        return LocatedDict((k, _located(v)) for k, v in value.items())
-    if isinstance(value, list):
-        items = LocatedList(_located(v) for v in value)
-        items.lines = [None] * len(items)
-        return items
-    return value
-
-
-def _plain(value: Any) -> Any:
-    if isinstance(value, dict):
-        return {k: _plain(v) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_plain(v) for v in value]
-    return value

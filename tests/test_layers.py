@@ -37,7 +37,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("engine", ("engine", "engine_data", "fast")),
     ("registry", ("registry",)),
     ("scenario", ("validate", "overrides", "initial", "design", "design_section", "metric_names",
-                  "objective", "robust", "uncertainty", "scenario")),
+                  "objective", "robust", "uncertainty", "scenario_sections", "scenario")),
     ("execution", ("backends", "executors")),
     ("api", ("api", "draws", "robust_problem", "problem", "records", "rundir", "study", "front",
              "pareto_extremes", "pareto_refine", "pareto_seeds", "pareto_study", "analysis", "figures", "plotting",
