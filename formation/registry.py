@@ -100,8 +100,11 @@ def _not_a_plugin(group: str, obj) -> str | None:
     if base is None or (isinstance(obj, type) and issubclass(obj, base)):
         return None
     what = f"class {obj.__module__}.{obj.__qualname__}" if isinstance(obj, type) else repr(obj)
+    # the contracts are defined in submodules of formation.interfaces and imported from it
+    where = "formation.interfaces" if base.__module__.startswith("formation.interfaces.") \
+        else base.__module__
     return (f"TypeError: the entry point gives {what}, which is not a subclass of "
-            f"{base.__module__}.{base.__qualname__}")
+            f"{where}.{base.__qualname__}")
 
 
 class Registry:

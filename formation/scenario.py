@@ -55,6 +55,7 @@ AGENTS = (
 MAX_STEPS = 100_000_000
 """Longest run, in steps: beyond it a horizon is almost certainly a typo."""
 
+
 def __getattr__(name):  # DEFAULT_METRICS and REQUIRED_METRICS, as before, read from the data
     if name == "DEFAULT_METRICS":
         return default_metrics()
@@ -340,5 +341,3 @@ def build(tree: LocatedDict, source: str) -> Scenario:
                       "an uncertainty section (which fields vary, and how)")
     return Scenario(name, source, tree, model, schedule.modes, gains, design, objective,
                     references, uncertainty)
-
-

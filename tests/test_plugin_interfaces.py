@@ -10,12 +10,15 @@ against the static path (the same value written in the scenario).
 from __future__ import annotations
 
 import dataclasses
+import inspect
+import typing
 
 import numpy as np
 import pytest
 import yaml
 
 import formation
+import formation.interfaces as contracts
 import formation.testing
 from formation import fast
 from formation.analysis import analyse
@@ -365,3 +368,17 @@ def test_the_analysis_refuses_a_stateful_term():
     with pytest.raises(AnalysisError, match="controller.terms.ring_integral: leader-ring-integral "
                                             "keeps per-candidate state"):
         analyse(scenario, scenario.design.initial, settling=False, margins=False, starts=2)
+
+
+# -- the contracts as a plug-in author's tools see them ------------------------------
+
+@pytest.mark.parametrize("name", [n for n in contracts.__all__ if n != "Params"])
+def test_every_contract_has_its_source_and_resolvable_annotations(name):
+    # IDEs, Sphinx and type checkers at run time (typeguard, pydantic) read these
+    contract = getattr(contracts, name)
+    assert f"{'class' if inspect.isclass(contract) else 'def'} {name}" in inspect.getsource(contract)
+    typing.get_type_hints(contract)
+    if inspect.isclass(contract):
+        for method in vars(contract).values():
+            if inspect.isfunction(method):
+                typing.get_type_hints(method)

@@ -39,8 +39,3 @@ __all__ = ["Component", "Params", "StepContext", "column", "Dynamics", "Leader",
            "ControllerTerm", "StatefulTerm", "GainSchedule", "Limits", "SafetyFilter",
            "FailureCheck", "Metric", "SettlingMetric"]
 
-# the contracts present themselves by their public path (messages, reprs, pickles)
-for _name in __all__:
-    if _name != "Params":
-        globals()[_name].__module__ = __name__
-del _name
