@@ -35,8 +35,8 @@ The copy's results are asserted bit-identical to the built-in's (every metric of
 the batch; the GA's best design and objective). The numpy figure is (a) for the
 plug-in without its kernel, best of ``--numpy-repeats`` on the full horizon
 unless ``--numpy-horizon`` shortens it (printed); ``--numpy-ga`` also times (b)
-on numpy, once (188 times (b) compiled in one run: 74.4 s against 0.40 s). Other processes skew the figures:
-the load average is printed before and after. ``--check`` exits 1 when a ratio
+on numpy, once (188 times (b) compiled in one run: 74.4 s against 0.40 s).
+Other processes skew the figures: the load average is printed before and after. ``--check`` exits 1 when a ratio
 is above 1.2; ``--threads N`` runs the compiled backend on N threads (read from
 the command line before numba is imported).
 """

@@ -7,10 +7,9 @@ layout (agent count, dimension and obstacles, literals in the source), the
 source of every module whose code is compiled in (the plug-ins' kernel
 modules and every Python file beside them, :mod:`formation.kernels`'
 helpers, the generator and this module), and numba's, numpy's and Python's
-versions;
-numba's disk cache then keys the compiled code on that file. A file lock
-serialises the first compile of a file across processes: the second process
-loads what the first compiled.
+versions; numba's disk cache then keys the compiled code on that file. A
+file lock serialises the first compile of a file across processes: the
+second process loads what the first compiled.
 """
 
 from __future__ import annotations
