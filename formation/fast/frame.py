@@ -26,6 +26,8 @@ other candidate starts (:mod:`formation.fast.raised`).
 
 from __future__ import annotations
 
+import math
+
 #: int64 per array in the frame: address, shape[0], shape[1], shape[2]
 ROW = 4
 
@@ -111,6 +113,17 @@ def layout_shapes(agents: int, dim: int, obstacles: int) -> dict[str, tuple[int,
     return {"state": (6, agents, dim), "sat": (2, agents), "leader": (4, dim),
             "od": (obstacles, agents), "odir": (obstacles, agents, dim),
             "radii": (obstacles,), "passed": (obstacles,), "flt": (2, 4, agents)}
+
+
+def allocate(name: str, shapes: dict, indent: str = "    ") -> str:
+    """The driver's line allocating the loop's array ``name`` (zeros) in its layout shape
+    (:func:`layout_shapes`), the shape the loop views it with."""
+    dtype = next(d for n, _, d, _ in ARRAYS + (FILTER,) if n == name)
+    zeros = "_zeros_bool" if dtype == "bool_" else "_zeros"
+    shape = shapes[name]
+    size = math.prod(shape)
+    return (f"{indent}{name} = {zeros}({size})" if len(shape) == 1
+            else f"{indent}{name} = {zeros}({size}).reshape({shape})")
 
 
 def read(has_filter: bool, shapes: dict, indent: str = "    ") -> list[str]:

@@ -310,13 +310,13 @@ _RUN_STANDARD = '''        if step > 0:
 '''
 
 
-def _simulate_one(slots, local, layout) -> list[str]:
+def _simulate_one(slots, local, layout, shapes) -> list[str]:
     n = len(slots)
     out = ["@compiled(ONE_RUN_INLINE)",
            "def simulate_one(b, positions, velocities, gains, fpar, ipar, offs, data, tunes, "
            "out_values, out_ints):",
            f"    n_agents = {layout.agents}",
-           f"    n_obs = {sum(s.role == 'obstacle' for s in slots)}",
+           f"    n_obs = {layout.obstacles}",
            "    tune = tunes[b]",
            f"    state_all = _zeros(offs[2, {n}])",
            f"    scratch_all = _zeros(offs[3, {n}])",
@@ -324,20 +324,17 @@ def _simulate_one(slots, local, layout) -> list[str]:
     for k, slot in enumerate(slots):
         if (k, "start") in local:
             out.append(f"    {local[k, 'start']}(D{k}, T{k}, S{k})")
+    # the arrays the step loop views by their layout shapes, allocated in those shapes
     out += [f"    dim = {layout.dim}",
-            "    state = _zeros(6 * n_agents * dim).reshape((6, n_agents, dim))",
+            frame.allocate("state", shapes),
             "    for i in range(n_agents):",
             "        for d in range(dim):",
             "            state[0, i, d] = positions[b, i, d]",
             "            state[1, i, d] = velocities[b, i, d]",
-            "    sat = _zeros_bool(2 * n_agents).reshape((2, n_agents))",
-            "    leader = _zeros(4 * dim).reshape((4, dim))",
-            "    od = _zeros(n_obs * n_agents).reshape((n_obs, n_agents))",
-            "    odir = _zeros(n_obs * n_agents * dim).reshape((n_obs, n_agents, dim))",
-            "    passed = _zeros_bool(n_obs)",
-            "    radii = _zeros(n_obs)"]
+            *(frame.allocate(name, shapes) for name in ("sat", "leader", "od", "odir", "passed",
+                                                        "radii"))]
     if _flt(slots):     # the filter's record: active, change, infeasibility, barrier (row 3)
-        out += ["    flt = _zeros(8 * n_agents).reshape((2, 4, n_agents))",
+        out += [frame.allocate("flt", shapes),
                 "    flt[0, 3, 0] = np.nan",
                 "    flt[1, 3, 0] = np.nan"]
     obstacles = [k for k, s in enumerate(slots) if s.role == "obstacle"]
@@ -452,7 +449,7 @@ def source(slots: list[Slot], order: str, layout: Layout) -> str:
                                     frame="\n".join(frame.read(has, shapes)),
                                     views="\n".join(_slices(range(len(slots)))), **calls)
     parts.append(splice_calls(run, {p.name: p for p in phases}))
-    parts += [""] + _simulate_one(slots, local, layout)
+    parts += [""] + _simulate_one(slots, local, layout, shapes)
     parts.append(_DRIVERS.format(O_REASON=O_REASON, UNFINISHED=frame.UNFINISHED,
                                  agents=layout.agents, dim=dim))
     parts.append(_STEP_ADDRESS)

@@ -316,7 +316,7 @@ def _defining_class(cls: type, name: str) -> type | None:
     return None
 
 
-#: (class, its MRO, the description expected, its kernels, its mirrored methods) -> why the
+#: (the class's MRO, the description expected, its kernels, its mirrored methods) -> why the
 #: class cannot use its kernels, or None: every run composes its model, and checking a class
 #: walks its MRO once per mirrored method
 _CLASS_CHECKS: dict[tuple, str | None] = {}
@@ -352,7 +352,7 @@ def _class_check(cls: type, expected: type) -> str | None:
     """:func:`_why_not`, remembered while the class, its kernels and its methods are the same."""
     spec = getattr(cls, "kernels", None)
     mirrored = tuple(getattr(cls, m, None) for m in getattr(spec, "mirrors", ()))
-    key = (cls, cls.__mro__, expected, spec, mirrored)
+    key = (cls.__mro__, expected, spec, mirrored)     # the MRO starts with the class
     try:
         return _CLASS_CHECKS[key]
     except KeyError:
@@ -377,8 +377,8 @@ def resolve(component, expected: type, layout: Layout) -> tuple[_Kernels, Packed
     why = _class_check(cls, expected)
     if why is not None:
         raise NoKernel(why)
-    spec, name = cls.kernels, f"{cls.__module__}.{cls.__qualname__}"
     packed = component.kernel_pack(layout)
     if not isinstance(packed, Packed):
-        raise NoKernel(f"{name}.kernel_pack returned {type(packed).__name__}, expected Packed")
-    return spec, packed
+        raise NoKernel(f"{cls.__module__}.{cls.__qualname__}.kernel_pack returned "
+                       f"{type(packed).__name__}, expected Packed")
+    return cls.kernels, packed
