@@ -10,7 +10,7 @@ first commands after installing:
   the step loop is not compiled (``backends.SMALL_BATCH``), so it compiles
   nothing;
 * ``formation reproduce``, cold: compiles the paper's driver and step loop (the
-  step loop in a second process meanwhile, :mod:`formation.fast.aside`);
+  step loop in a second process meanwhile, :mod:`formation.engine.fast.aside`);
   README's first command;
 * ``formation reproduce --out DIR``, cold: the same loop, then the figures and
   the recorded runs behind them;

@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 import formation
-from formation.backends import CompiledBackend
+from formation.engine.backends import CompiledBackend
 
 REFERENCES = [
     [20, 30, 50, 20, 30, 50],

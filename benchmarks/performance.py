@@ -9,8 +9,8 @@ uniform within the paper's bounds:
 
 1. Simulation cost at batch sizes 1, 64 and 1 024 (the first 8, 64 and 1 024
    designs; every path of a row simulates the same designs): the fast path
-   (``formation.fast.run``, what ``formation.simulate`` runs, on one thread
-   and on all), the numpy path (``formation.engine.run``) and the compiled
+   (``formation.engine.fast.run``, what ``formation.simulate`` runs, on one thread
+   and on all), the numpy path (``formation.engine.numpy_engine.run``) and the compiled
    reference (benchmarks/paper_loops.py: a plain numba loop of the paper's
    model, one candidate at a time, asserted to reproduce 141.9 / 34.0 /
    34.7 s). Each path stops every candidate at its own outcome, so a row's
@@ -27,7 +27,7 @@ uniform within the paper's bounds:
    compared per simulation with the fast path on the same designs one at a
    time.
 3. End to end: ``interior-point`` from the paper's initial point (budget
-   300) and a GA of 10 000 evaluations through ``formation.study.run_study``
+   300) and a GA of 10 000 evaluations through ``formation.studies.optimisation_run.run_study``
    (what ``formation optimize`` runs), numba's cache warm; then the cold
    first run: a fresh process with ``NUMBA_CACHE_DIR`` an empty directory
    (compiling every kernel), and a second one with that cache filled.
@@ -57,7 +57,8 @@ from pathlib import Path
 import numpy as np
 
 import formation
-from formation import engine, fast
+from formation.engine import numpy_engine as engine
+from formation.engine import fast
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import paper_loops  # noqa: E402  (beside this file)
@@ -241,7 +242,7 @@ def python_user_table(rows: list[dict]) -> str:
 # -- 3. end to end ---------------------------------------------------------------------
 
 def end_to_end_one(scenario, method: str, budget: int, seed: int):
-    from formation.study import run_study
+    from formation.studies.optimisation_run import run_study
 
     return run_study(scenario, method, {}, budget, seed)
 
@@ -262,7 +263,7 @@ COLD_CHILD = """
 import json, sys, time
 start = time.perf_counter()
 import formation
-from formation.study import run_study
+from formation.studies.optimisation_run import run_study
 scenario = formation.load_scenario("paper")
 formation.simulate(scenario)
 first = time.perf_counter() - start
@@ -421,7 +422,7 @@ def main(argv=None) -> int:
 
     warm = end_to_end(scenario, args.seed)
     cold = [] if (quick or args.no_cold) else cold_start(args.seed)
-    print("\n3. end to end (formation.study.run_study)")
+    print("\n3. end to end (formation.studies.optimisation_run.run_study)")
     print(end_to_end_table(warm, cold))
 
     params = scenario.candidate_params(designs)

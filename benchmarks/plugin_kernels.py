@@ -67,8 +67,8 @@ if _threads_argument(sys.argv[1:]) is not None:
     os.environ["NUMBA_NUM_THREADS"] = _threads_argument(sys.argv[1:])
 
 import formation  # noqa: E402
-import formation.fast  # noqa: E402
-from formation.backends import choose  # noqa: E402
+import formation.engine.fast  # noqa: E402
+from formation.engine.backends import choose  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "kernel-plugin"
@@ -155,7 +155,7 @@ def main(argv=None) -> int:
     copy = with_term(builtin, MatchCopy())
     bare = with_term(builtin, MatchCopyWithoutKernel())
     assert type(builtin.model.terms["leader_velocity"]).__name__ == "LeaderVelocityMatch"
-    assert formation.fast.supports(copy.model), formation.fast.unsupported(copy.model)
+    assert formation.engine.fast.supports(copy.model), formation.engine.fast.unsupported(copy.model)
     backends = {label: choose(s.model).name for label, s in
                 (("built-in", builtin), ("plug-in copy", copy), ("without kernel", bare))}
     assert backends == {"built-in": "compiled", "plug-in copy": "compiled",
@@ -200,7 +200,7 @@ def main(argv=None) -> int:
     print(f"paper scenario ({builtin.model.steps * builtin.model.dt:g} s horizon), "
           f"{args.batch} random designs (uniform in the design box, seed {args.seed}); "
           f"wall time, best of {args.repeats}, warm caches")
-    print(f"numba threads {formation.fast.max_threads()}, load average {load_before} before")
+    print(f"numba threads {formation.engine.fast.max_threads()}, load average {load_before} before")
     names = {"simulate": f"simulate, batch {args.batch}",
              "ga": f"optimize --method ga --budget {args.budget}"}
     width = max(len(n) for n in names.values())

@@ -3,7 +3,7 @@
 Three measurements in one run, on the paper scenario:
 
 1. Cost per simulation at the same total batch: ``C`` candidates on ``K``
-   draws (``formation.draws.DrawSet``, one engine call of ``C x K`` rows, each
+   draws (``formation.robust.draws.DrawSet``, one engine call of ``C x K`` rows, each
    with its own initial state) against the same ``C x K`` rows as nominal
    designs (the same designs repeated, one engine call). Both run the same
    designs for about the same number of steps; the ratio is per simulation
@@ -28,11 +28,11 @@ import time
 import numpy as np
 
 import formation
-from formation.draws import DrawSet
-from formation.backends import choose
-from formation.executors import DaskExecutor, InProcess, ProcessPool
-from formation.robust import RobustSpec
-from formation.study import run_study
+from formation.robust.draws import DrawSet
+from formation.engine.backends import choose
+from formation.execution.executors import DaskExecutor, InProcess, ProcessPool
+from formation.scenario.robust_spec import RobustSpec
+from formation.studies.optimisation_run import run_study
 
 
 def best_of(repeat: int, action):
@@ -115,7 +115,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
     scenario = formation.load_scenario("paper", overrides={"objective.failure": "constraint"})
-    from formation import fast
+    from formation.engine import fast
 
     fast.warmup(scenario.model)
     print(f"paper scenario; numba threads {fast.max_threads()}; load average "

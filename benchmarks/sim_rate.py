@@ -12,8 +12,8 @@ Usage::
                                   [--designs 8] [--scenario paper]
                                   [--engines numpy,fast]
 
-Each backend (``formation.backends.choose(model, name)``: ``numpy``, the
-batched numpy loop; ``fast``, the compiled path of ``formation.fast``;
+Each backend (``formation.engine.backends.choose(model, name)``: ``numpy``, the
+batched numpy loop; ``fast``, the compiled path of ``formation.engine.fast``;
 ``auto``, what ``formation.simulate`` picks) is timed on the same designs.
 
 Columns: simulations per second; observed steps simulated in all and per
@@ -33,7 +33,7 @@ import time
 import numpy as np
 
 import formation
-from formation.backends import NAMES as ENGINES, choose
+from formation.engine.backends import NAMES as ENGINES, choose
 
 
 def parse_batches(text: str) -> list[int]:
@@ -131,7 +131,7 @@ def main(argv=None) -> int:
     print(f"designs uniform in the design bounds, seed {args.seed}; fastest of {args.repeat}")
     if "compiled" in engines or "auto" in engines:
         try:
-            from formation import fast
+            from formation.engine import fast
             print(f"fast path: numba {fast.numba.__version__ if fast.numba else 'missing'}, "
                   f"up to {fast.max_threads()} threads")
         except Exception as exc:  # report and go on: the numpy rows are still wanted

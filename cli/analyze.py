@@ -47,7 +47,7 @@ def analyze(scenario, design, mode, obstacle_distance, overrides, locus_gain, st
       formation analyze paper --design 24.0777,0.0021,66.2946,16.8299,22.0434,50.8013 --out runs/analyze
       formation analyze paper --mode cruise --obstacle-distance 40 --no-settling --json
     """
-    from formation.studies import ANALYSIS_FILES, analyze as run_analysis
+    from formation.studies.stability import ANALYSIS_FILES, analyze as run_analysis
 
     loaded = load(scenario, overrides)
     analysis = run_analysis(loaded, design, mode, obstacle_distance, starts, not no_settling,

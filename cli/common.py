@@ -61,7 +61,7 @@ def load(scenario: str, overrides: tuple[str, ...] = ()):
     ------
     ScenarioError
     """
-    from formation.scenario import load_scenario
+    from formation.scenario.loading import load_scenario
 
     return load_scenario(scenario, overrides=list(overrides))
 
@@ -125,7 +125,7 @@ def executor_options(command):
 
 def open_executor(workers, scheduler):
     """The executor of ``--workers`` / ``--scheduler`` (close it when done)."""
-    from formation.executors import make_executor
+    from formation.execution.executors import make_executor
 
     return make_executor(workers, scheduler)
 

@@ -42,7 +42,7 @@ def compare(scenario, methods, budget, seeds, options, prefilter, robust, draws,
       formation compare paper --methods interior-point,ga,de --budget 2000 --seeds 3 --out runs/compare
       formation compare paper --methods ga,de --option ga.pop_size=50 --budget 500 --json
     """
-    from formation.studies import compare as run_compare
+    from formation.studies.compare import compare as run_compare
 
     loaded = load(scenario, overrides)
     with open_executor(workers, scheduler) as executor:

@@ -68,8 +68,8 @@ def evaluate(scenario, designs, draws, draw_seed, metric, cvar_level, workers, s
         --draws 256 --draw-seed 99 --out runs/evaluate-fmincon
     """
     from formation.cli.progress import stage
-    from formation.metric_names import resolve_metric
-    from formation.robust import evaluate as run_evaluate
+    from formation.scenario.metric_names import resolve_metric
+    from formation.robust.evaluation import evaluate as run_evaluate
 
     loaded = load(scenario, overrides)
     metric = resolve_metric(loaded, metric, "--metric")
@@ -144,7 +144,7 @@ def write_evaluation(out: Path, document: dict, reports: list[dict], results, me
     out.mkdir(parents=True, exist_ok=True)
     output.write_json(out / "summary.json", document)
     output.write_text(out / "draws.csv", draws_csv(reports))
-    from formation.plot_robust import plot_draw_histogram
+    from formation.figures.robust import plot_draw_histogram
 
     output.save_figure(plot_draw_histogram(results, [d["label"] for d in reports], metric,
                                            scenario_name), out / "histogram.png")

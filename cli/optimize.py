@@ -56,7 +56,7 @@ def optimize(scenario, method, budget, seed, options, prefilter, robust, draws, 
       formation optimize paper --method ga --budget 3000 --robust worst --draws 64 \\
         --set objective.failure=constraint --workers 2 --out runs/robust-ga
     """
-    from formation.studies import optimize as run_optimize
+    from formation.studies.optimize import optimize as run_optimize
 
     validation = validation_option(validate, validate_rounds, validate_add)
     loaded = load(scenario, overrides)
@@ -72,7 +72,8 @@ def optimize(scenario, method, budget, seed, options, prefilter, robust, draws, 
 
 def validation_option(validate, rounds, add):
     """``--validate N`` with its ``--validate-rounds`` and ``--validate-add`` (or ``None``)."""
-    from formation.robust import RobustError, Validation
+    from formation.scenario.robust_spec import RobustError
+    from formation.robust.evaluation import Validation
 
     if validate is None:
         given = [n for n, v in (("--validate-rounds", rounds), ("--validate-add", add)) if v is not None]

@@ -77,7 +77,7 @@ def pareto(scenario, objectives, budget, seed, seeds, pop_size, constraints, ini
       formation pareto --objectives settling_time,obstacle_clearance --budget 10000 \\
         --constraint "final_leader_distance<=30" --seeds 5 --out runs/pareto
     """
-    from formation.pareto_study import pareto as run_pareto_study
+    from formation.studies.pareto.study import pareto as run_pareto_study
 
     loaded = load(scenario, overrides)
     progress = Progress(budget, "pareto")  # per seed: it restarts with each seed

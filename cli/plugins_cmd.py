@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import inspect
-
 import click
+
+from formation.cli.plugins_json import conflicted, facts, first_line, yaml_example
 
 
 @click.command()
@@ -64,13 +64,6 @@ def _echo_listing(reg) -> None:
             click.echo(f"  {conflict}")
 
 
-def conflicted(reg, group: str, name: str) -> bool:
-    """Whether two distributions claim ``name`` in ``group``."""
-    from formation.registry import GROUPS
-
-    return any(f"name {name!r} in group {GROUPS.get(group, group)} " in c for c in reg.conflicts)
-
-
 def params_summary(reg, group: str, name: str) -> str:
     """``parameters: gain [m/s^2] gain, reach [m] = 30.0 tunable, ...`` of one plug-in ('' if broken)."""
     from formation.errors import PluginError
@@ -106,12 +99,6 @@ def describe(entry) -> str:
     except PluginError:
         return f"BROKEN: {entry.error}"
     return first_line(obj)
-
-
-def first_line(obj) -> str:
-    """First line of ``obj``'s docstring; empty if it has none."""
-    doc = inspect.getdoc(obj) or ""
-    return doc.splitlines()[0] if doc else ""
 
 
 def matching(reg, name: str) -> list:
@@ -153,63 +140,6 @@ def _echo_details(reg, name: str) -> None:
         click.echo("  on the command line:" if entry.group == "optimisers" else "  in a scenario:")
         for line in yaml_example(entry.group, entry.name, cls):
             click.echo(f"    {line}")
-
-
-def facts(group: str, cls) -> list[str]:
-    """What a plug-in of ``group`` declares besides its parameters (modes, result, reason...)."""
-    if group == "schedules":
-        return [f"modes: {', '.join(cls.modes)} (the first is active at the start)"]
-    if group == "checks":
-        return [f"failure reason: {cls.reason!r}"]
-    if group == "metrics":
-        kind = "settling metric (goes in settling:)" if getattr(cls, "stops", False) else "metric"
-        return [f"{kind}: result {cls.result_name!r} [{cls.unit}], better: {cls.sense}"]
-    if group == "optimisers":
-        return [f"local: {'yes' if cls.local else 'no'}, handles constraints itself: "
-                f"{'yes' if cls.sees_constraints else 'no'}"]
-    return []
-
-
-def yaml_example(group: str, name: str, cls) -> list[str]:
-    """Lines of YAML (or a command) that use plug-in ``name`` of ``group``, required fields filled."""
-    params = getattr(cls, "params", ())
-    fields = "".join(f", {p.name}: ..." for p in params if p.role != "gain" and p.required)
-    gains = [p.name for p in params if p.role == "gain"]
-    if group == "optimisers":
-        options = [f" --option {p.name}={_scalar(p.default)}" for p in params if not p.required]
-        return [f"formation optimize SCENARIO --method {name}" + "".join(options[:1])]
-    if group == "terms":
-        term_id = name.replace("-", "_")
-        if len(gains) == 1:
-            table = f"{term_id}: 1.0"
-        else:
-            table = f"{term_id}: {{" + ", ".join(f"{g}: 1.0" for g in gains) + "}"
-        lines = [f"controller.terms.{term_id}: {{kind: {name}{fields}}}"]
-        if gains:
-            lines.append(f"controller.gains.MODE.{table}")
-        tunable = [p.name for p in params if p.role in ("gain", "tunable")]
-        lines += [f"design sets: controller.gains.MODE.{term_id}" + (f".{g}" if len(gains) > 1 else "")
-                  for g in gains]
-        lines += [f"design sets: controller.terms.{term_id}.{p.name}" for p in params
-                  if p.role == "tunable"]
-        return lines if tunable else lines[:2]
-    place = {"dynamics": "dynamics", "leaders": "leader", "obstacles": "obstacles[i]",
-             "limits": "limits", "checks": "checks[i]", "schedules": "controller.schedule",
-             "filters": "controller.filter",
-             "metrics": "settling" if getattr(cls, "stops", False) else "metrics[i]"}[group]
-    lines = [f"{place}: {{kind: {name}{fields}}}"]
-    prefix = {"schedules": "controller.schedule", "filters": "controller.filter",
-              "metrics": "settling", "dynamics": "dynamics", "obstacles": "obstacles[i]"}.get(group)
-    if prefix and (group != "metrics" or getattr(cls, "stops", False)):
-        lines += [f"design sets: {prefix}.{p.name}" for p in params if p.role == "tunable"]
-    return lines
-
-
-def _scalar(value) -> str:
-    """A default as YAML writes it (``null``, ``true``, ``0.25``)."""
-    import yaml
-
-    return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
 
 
 def _echo_params(params) -> None:

@@ -28,7 +28,7 @@ def report(run_dir, out, as_json):
       formation report runs/compare --out compare.html
     """
     from formation.figures.filter_activity import describe
-    from formation.run_report import read_run, safety_sections, write_report
+    from formation.runs.report import read_run, safety_sections, write_report
 
     run = read_run(run_dir)
     target = write_report(run_dir, out, run=run)

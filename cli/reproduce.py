@@ -39,7 +39,7 @@ def reproduce(scenario, ip_budget, ga_budget, seed, prefilter, overrides, out, a
     from formation.api import simulate
     from formation.cli.progress import Progress
     from formation.errors import ScenarioError
-    from formation.study import run_study
+    from formation.studies.optimisation_run import run_study
 
     loaded = load(scenario, overrides)
     if not loaded.references:

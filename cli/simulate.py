@@ -1,12 +1,13 @@
-"""``formation simulate``: run one design vector and report, optionally writing a run directory."""
+"""``formation simulate``: run one design vector (or several, overlaid) and report, optionally writing a run directory."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 import click
 
-from formation.cli.common import (NumberList, echo_json, echo_table, format_number, load,
+from formation.cli.common import (NumberList, design_labels, echo_json, echo_table, format_number, load,
                                   scenario_argument, set_option)
 
 RUN_FILES = ("result.json", "trajectory.npz", "trajectory.csv", "scenario.yaml", "paths.png",
@@ -50,8 +51,6 @@ def simulate(scenario, designs, overrides, as_json, out):
 
     loaded = load(scenario, overrides)
     if len(designs) > 1:
-        from formation.cli.simulate_many import simulate_many
-
         simulate_many(loaded, list(designs), as_json, out)
         return
     design = designs[0] if designs else None
@@ -129,7 +128,7 @@ def write_run(out: Path, scenario, result, row: dict) -> None:
 
 
 def trace_arrays(trace) -> dict:
-    """The recorded arrays of a :class:`~formation.engine.Trace` by field name."""
+    """The recorded arrays of a :class:`~formation.engine.numpy_engine.Trace` by field name."""
     names = ("time", "positions", "velocities", "acceleration", "leader_position",
              "leader_velocity", "mode", "error")
     arrays = {name: getattr(trace, name) for name in names}
@@ -165,3 +164,67 @@ def write_plots(out: Path, scenario, trace, row: dict) -> None:
     from formation.figures.run_figures import write_simulation_figures
 
     write_simulation_figures(out, scenario, trace, row)
+
+
+# Several --design options: one batch, one overlay. Each design is labelled by the
+# scenario's `references` entry it equals, else `design K`; --out DIR writes each as a
+# single-run directory DIR/K-LABEL, DIR/simulate.json and DIR/error.png (every error overlaid).
+MANY_FILE = "simulate.json"
+
+
+def simulate_many(scenario, designs: list[list[float]], as_json: bool, out: Path | None) -> None:
+    """Simulate ``designs`` in one batch; print a table (or JSON) and write ``out``."""
+    from formation.api import simulate
+
+    result = simulate(scenario, designs, record=out is not None, one_off=True)
+    labels = design_labels(scenario, designs)
+    rows = [{"scenario": scenario.name, "label": label, **result.row(i)} for i, label in enumerate(labels)]
+    if out is not None:
+        from formation.figures.error import error_figure
+        from formation.figures.run_figures import write_command
+        from formation.output import save_figure, write_json
+
+        out.mkdir(parents=True, exist_ok=True)
+        for i, row in enumerate(rows):
+            single = {k: v for k, v in row.items() if k != "label"}
+            write_run(out / run_name(i, labels[i]), scenario, _one(result, i), single)
+        write_json(out / MANY_FILE, rows)
+        save_figure(error_figure(scenario, result.traces, labels, list(result.settling_time)),
+                    out / "error.png")
+        write_command(out)
+    if as_json:
+        echo_json(rows)
+    else:
+        print_table(rows, result.units, out)
+
+
+def run_name(index: int, label: str) -> str:
+    """``2-fmincon-table-1``: the 1-based index and the label as a file name."""
+    slug = re.sub(r"[^a-z0-9]+", "-", label.lower()).strip("-")
+    return f"{index + 1}-{slug}"
+
+
+def _one(result, i: int):
+    """Candidate ``i`` of ``result`` as a one-row result (what write_run expects)."""
+    from dataclasses import replace
+
+    return replace(result, design=result.design[i:i + 1],
+                   metrics={k: v[i:i + 1] for k, v in result.metrics.items()},
+                   feasible=result.feasible[i:i + 1], failure=result.failure[i:i + 1],
+                   settled=result.settled[i:i + 1], steps=result.steps[i:i + 1],
+                   duration=result.duration[i:i + 1], partial=result.partial[i:i + 1],
+                   traces=result.traces[i:i + 1] if result.traces is not None else None)
+
+
+def print_table(rows: list[dict], units: dict[str, str], out: Path | None) -> None:
+    """One line per design: label, outcome and the headline metrics with units."""
+    names = [m for m in HEADLINE if m in units]
+    header = ["design", *[f"{n} [{units[n]}]" for n in names], "outcome"]
+    table = [header] + [[row["label"], *[format_number(row[n]) for n in names], outcome(row)]
+                        for row in rows]
+    widths = [max(len(r[i]) for r in table) for i in range(len(header))]
+    for r in table:
+        click.echo("  ".join(c.ljust(w) for c, w in zip(r, widths)).rstrip())
+    if out is not None:
+        click.echo(f"written: {out}: {MANY_FILE}, error.png, "
+                   + ", ".join(run_name(i, row["label"]) for i, row in enumerate(rows)) + "/")

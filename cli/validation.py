@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import click
 
-from formation.pareto_study import PYMOO_SEED_MAX
+from formation.studies.pareto.study import PYMOO_SEED_MAX
 
 SEED_LIMIT = 2**64
 """Seeds are non-negative and below 2^64 (what numpy's generators take)."""

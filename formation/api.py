@@ -7,10 +7,10 @@ from typing import Any
 
 import numpy as np
 
-from .backends import NumpyBackend, choose
-from .engine import Outcome, Trace
-from .errors import FormationTypeError
-from .scenario import Scenario
+from formation.engine.backends import NumpyBackend, choose
+from formation.engine.numpy_engine import Outcome, Trace
+from formation.errors import FormationTypeError
+from formation.scenario.loading import Scenario
 
 
 @dataclass
@@ -100,16 +100,16 @@ def simulate(scenario: Scenario, design=None, record: bool = False,
     record : bool
         Keep the trajectories (``result.traces``).
     executor : Executor, optional
-        Where to run the batch (:mod:`formation.executors`; default: this
+        Where to run the batch (:mod:`formation.execution.executors`; default: this
         process). Results do not depend on it. Not with ``record``.
     backend : {"auto", "numpy", "compiled"}, optional
-        What simulates the batch (:func:`formation.backends.choose`; default:
+        What simulates the batch (:func:`formation.engine.backends.choose`; default:
         the compiled kernels when every component has one, unless
         ``FORMATION_ENGINE=numpy``). Recording always runs numpy.
     one_off : bool
         A simulation not followed by many more (a command's single run):
         with the default backend, a batch of at most
-        :data:`formation.backends.SMALL_BATCH` then runs on numpy while the
+        :data:`formation.engine.backends.SMALL_BATCH` then runs on numpy while the
         compiled step loop is not built yet (seconds, against tens of seconds
         for a first compile; the same numbers).
 
@@ -126,7 +126,7 @@ def simulate(scenario: Scenario, design=None, record: bool = False,
         raise FormationTypeError(f"record: expected True or False, got {record!r}")
     batch = scenario.design.as_batch(design)
     if executor is not None and not record:
-        from .executors import job_for
+        from formation.execution.executors import job_for
 
         outcome: Outcome = executor.run([job_for(scenario, batch, backend=backend)])[0]
     elif record:

@@ -1,4 +1,4 @@
-"""Read-only containers for what a :class:`~formation.scenario.Scenario` exposes.
+"""Read-only containers for what a :class:`~formation.scenario.loading.Scenario` exposes.
 
 :func:`freeze` turns nested dicts into :class:`FrozenDict` (a read-only
 mapping: ``frozen[key] = value`` raises ``TypeError``), lists into tuples

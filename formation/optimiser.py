@@ -3,7 +3,7 @@
 Algorithms drive, problems answer: an optimiser sees a problem only through
 the :class:`ProblemProtocol` declared here (bounds, initial point, batched
 ``evaluate``, ``merit``, the budget left), never the concrete
-:class:`formation.problem.Problem` that simulates a scenario; the driver
+:class:`formation.studies.problem.Problem` that simulates a scenario; the driver
 :func:`optimise` depends on the protocol alone, so this module is a contract
 (docs/architecture.md, "Layers") that imports no problem, scenario or engine.
 
@@ -33,8 +33,8 @@ from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
-from .interfaces import Component
-from .params import Param
+from formation.interfaces import Component
+from formation.params import Param
 
 
 class BudgetExhausted(Exception):

@@ -25,7 +25,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
-from .errors import PluginError
+from formation.errors import PluginError
 
 _ROLES = ("static", "tunable", "gain")
 _TYPES = ("float", "int", "bool", "str", "vector", "vectors")
@@ -204,7 +204,7 @@ def bind_params(owner: str, declared: Sequence[Param], given: dict[str, Any]) ->
     by_name = {p.name: p for p in declared}
     for name in given:
         if name not in by_name:
-            from .suggest import suggest
+            from formation.suggest import suggest
 
             raise PluginError(f"{name}: unknown parameter of {owner}{suggest(name, by_name)}")
     values = {}

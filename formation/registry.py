@@ -14,8 +14,8 @@ from dataclasses import dataclass
 from importlib import metadata
 from typing import Any
 
-from .errors import UNREGISTERED, PluginError, set_distribution_namer
-from .suggest import suggest  # noqa: F401  (formation.registry.suggest, as before)
+from formation.errors import UNREGISTERED, PluginError, set_distribution_namer
+from formation.suggest import suggest  # noqa: F401  (formation.registry.suggest, as before)
 
 GROUPS = {
     "dynamics": "formation.dynamics",
@@ -84,7 +84,7 @@ def _interface(group: str):
     "Layers"): :mod:`formation.interfaces` and the optimiser contract :mod:`formation.optimiser`,
     which depends on a problem protocol only (never on the concrete problem, the API layer).
     """
-    from . import interfaces, optimiser
+    from formation import interfaces, optimiser
 
     return {"dynamics": interfaces.Dynamics, "terms": interfaces.ControllerTerm,
             "schedules": interfaces.GainSchedule, "leaders": interfaces.Leader,

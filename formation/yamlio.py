@@ -31,7 +31,7 @@ from typing import Any
 
 import yaml
 
-from .errors import ScenarioError
+from formation.errors import ScenarioError
 
 
 class LocatedDict(dict):

@@ -1,4 +1,4 @@
-# Defaults of the scenario format that name plug-ins, read by formation.scenario: the core
+# Defaults of the scenario format that name plug-ins, read by formation.scenario.loading: the core
 # names no built-in plug-in, this data does. A file whose name starts with "_" is not a
 # bundled scenario (formation.bundled_names() leaves it out).
 

@@ -18,7 +18,8 @@ import pytest
 
 import formation
 from formation.analysis import AnalysisError, ClosedLoop, analyse, equilibrium, operating_point
-from formation.analysis.equilibrium import ring_radius, shape_signature
+from formation.analysis.equilibrium import ring_radius
+from formation.analysis.symmetry import shape_signature
 from formation.analysis.linearise import linearise, loop_margins
 from formation.analysis.prefilter import StabilityPrefilter
 from formation.analysis.report import linearize_check
@@ -369,7 +370,7 @@ def test_heavy_imports_stay_lazy(tmp_path):
 
 
 def test_symmetry_detection_rotation_and_translation():
-    from formation.analysis.equilibrium import symmetries
+    from formation.analysis.symmetry import symmetries
 
     offsets = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
     laplacian = np.kron(4 * np.eye(4) - np.ones((4, 4)), np.eye(2))   # ties agents to each other only

@@ -14,8 +14,9 @@ import numpy as np
 import pytest
 
 import formation
-from formation import engine, fast
-from formation.backends import CompiledBackend, choose
+from formation.engine import numpy_engine as engine
+from formation.engine import fast
+from formation.engine.backends import CompiledBackend, choose
 from formation.plugins.metrics import AvoidanceAgentDistance
 from formation.testing import make_run
 from formation.testing.contexts import circle, context

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import formation
-from formation.backends import CompiledBackend, NumpyBackend, choose
-from formation.executors import InProcess
+from formation.engine.backends import CompiledBackend, NumpyBackend, choose
+from formation.execution.executors import InProcess
 
 FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
 
@@ -37,7 +37,8 @@ def test_choose_prefers_compiled_and_honours_names_and_the_environment(monkeypat
 
 
 def test_auto_runs_a_small_batch_on_numpy_until_the_driver_is_compiled(monkeypatch):
-    from formation import backends, fast
+    from formation.engine import backends
+    from formation.engine import fast
 
     model = formation.load_scenario("paper").model
     monkeypatch.delenv("FORMATION_ENGINE", raising=False)
@@ -52,7 +53,7 @@ def test_auto_runs_a_small_batch_on_numpy_until_the_driver_is_compiled(monkeypat
 
 
 def test_only_a_one_off_simulation_skips_the_compile(monkeypatch):
-    from formation import fast
+    from formation.engine import fast
 
     scenario = formation.load_scenario("paper")
     monkeypatch.delenv("FORMATION_ENGINE", raising=False)
@@ -69,7 +70,7 @@ def test_only_a_one_off_simulation_skips_the_compile(monkeypatch):
 
 
 def test_a_compiled_driver_is_ready():
-    from formation import fast
+    from formation.engine import fast
 
     scenario = formation.load_scenario("paper")
     fast.warmup(scenario.model)

@@ -13,7 +13,8 @@ import numpy as np
 import pytest
 
 import formation
-from formation import output, plotting
+from formation import output
+from formation.figures import plotting
 from formation.cli.main import COMMANDS
 from formation.registry import Entry, Registry
 from cli_runner import run
@@ -213,7 +214,7 @@ def test_validate_summarises_a_valid_scenario():
 
 
 def test_validate_reports_file_line_and_path(tmp_path):
-    text = formation.scenario.resolve("paper")[1].replace("horizon: 3000.0", "horizon: -3")
+    text = formation.scenario.loading.resolve("paper")[1].replace("horizon: 3000.0", "horizon: -3")
     broken = tmp_path / "broken.yaml"
     broken.write_text(text)
     line = next(i for i, row in enumerate(text.splitlines(), 1) if "horizon: -3" in row)

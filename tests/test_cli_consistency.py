@@ -13,12 +13,13 @@ import pytest
 from click.testing import CliRunner
 
 import formation
-from formation import metric_names, notices
+from formation import notices
+from formation.scenario import metric_names
 from formation.cli import progress as progress_module
 from formation.cli.main import COMMANDS, main
 from formation.cli.progress import Progress, stage
 from formation.errors import ScenarioError
-from formation.fast import compile_note
+from formation.engine.fast import compile_note
 
 LONG_COMMANDS = ("optimize", "compare", "pareto", "reproduce")
 """Commands that run a study (evaluations against a budget)."""
@@ -117,8 +118,8 @@ def test_aliases_are_canonical(alias):
 
 
 def test_every_parser_reports_the_result_name(paper):
-    from formation.pareto_study import parse_constraints
-    from formation.front import resolve_metric, resolve_objectives
+    from formation.studies.pareto.study import parse_constraints
+    from formation.studies.pareto.front import resolve_metric, resolve_objectives
 
     assert resolve_metric(paper, "clearance") == "min_obstacle_distance"
     assert resolve_objectives(paper, ["settling-time", "obstacle_clearance"]) == [
@@ -265,27 +266,27 @@ def test_no_compile_note_when_cached(monkeypatch):
     monkeypatch.setattr(compile_note, "will_compile", lambda dispatchers: False)
     previous = notices.set_compile_notice(told.append)
     try:
-        compile_note.noting_compile(lambda: None)()
+        compile_note.noting_compile(lambda: None, needed=lambda: ["driver"])()
     finally:
         notices.set_compile_notice(previous)
     assert told == []
 
 
 def test_the_note_looks_at_the_driver_the_run_uses(paper):
-    from formation.fast import drivers
+    from formation.engine.fast import drivers
 
     module, _ = drivers.loop_for(paper.model)
     one = paper.candidate_params(paper.design.initial[None, :])
     two = paper.candidate_params(np.repeat(paper.design.initial[None, :], 2, axis=0))
-    assert compile_note.run_drivers(paper.model, one) == [module.run_batch]
-    assert compile_note.run_drivers(paper.model, two, 2) == [module.run_batch]
-    assert compile_note.warm_drivers(paper.model) == [module.run_batch]
+    assert drivers.run_drivers(paper.model, one) == [module.run_batch]
+    assert drivers.run_drivers(paper.model, two, 2) == [module.run_batch]
+    assert drivers.warm_drivers(paper.model) == [module.run_batch]
 
 
 def test_a_driver_in_memory_will_not_compile(paper):
-    from formation.fast import drivers
+    from formation.engine.fast import drivers
 
-    from formation import fast
+    from formation.engine import fast
 
     fast.warmup(paper.model)   # compiles or loads the driver
     module, _ = drivers.loop_for(paper.model)

@@ -559,7 +559,7 @@ def test_sample_parameters_sized_for_other_agents_fail():
 # -- optimisers ------------------------------------------------------------------------
 
 from formation.optimiser import Optimiser  # noqa: E402
-from formation.problem import BudgetExhausted  # noqa: E402
+from formation.studies.problem import BudgetExhausted  # noqa: E402
 
 
 class GoodOptimiser(Optimiser):

@@ -1,6 +1,6 @@
 """The batched engine on the paper scenario: published numbers, batching, failures, traces.
 
-Engine semantics are checked on both backends (:mod:`formation.backends`):
+Engine semantics are checked on both backends (:mod:`formation.engine.backends`):
 the numpy engine (compaction of finished candidates, traces) and the
 compiled fast path (when numba is installed); the API tests go through
 :func:`formation.simulate` as a user does.
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import formation
-from formation import fast
-from formation.backends import choose
-from formation.engine import CandidateParams, Model, run
+from formation.engine import fast
+from formation.engine.backends import choose
+from formation.engine.numpy_engine import CandidateParams, Model, run
 from formation.plugins.metrics import formation_velocity_error
 
 FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]

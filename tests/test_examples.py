@@ -75,7 +75,7 @@ def test_gusts_scenario_runs_and_reports_the_shape(gusts):
 
 
 def test_gusts_scenario_is_not_bundled():
-    assert "gusts" not in formation.scenario.bundled_names()
+    assert "gusts" not in formation.scenario.loading.bundled_names()
 
 
 # -- the tutorial's package ------------------------------------------------------------------

@@ -13,10 +13,11 @@ import numpy as np
 import pytest
 
 import formation
-from formation.executors import (DaskExecutor, ExecutorError, InProcess, Job, ProcessPool,
+from formation.execution.executors import (DaskExecutor, ExecutorError, InProcess, Job, ProcessPool,
                                  job_for, make_executor)
-from formation.robust import RobustSpec, evaluate
-from formation.study import run_study
+from formation.scenario.robust_spec import RobustSpec
+from formation.robust.evaluation import evaluate
+from formation.studies.optimisation_run import run_study
 
 FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
 
@@ -60,7 +61,7 @@ def test_a_job_travels_without_its_scenario():
     job = job_for(formation.load_scenario("paper"), np.array([FMINCON]))
     copy = pickle.loads(pickle.dumps(job))
     assert copy.scenario is None and copy.digest == job.digest
-    from formation.executors import run_job
+    from formation.execution.executors import run_job
 
     assert run_job(copy).metrics["settling_time"][0] == run_job(job).metrics["settling_time"][0]
 
@@ -198,7 +199,7 @@ def test_a_workers_error_reaches_the_caller_and_the_pool_stays_usable():
     good = job_for(scenario, np.array([FMINCON]))
     bad = dataclasses.replace(good, tree={**good.tree, "time": {**good.tree["time"], "dt": -1.0}},
                               scenario=None)
-    from formation.scenario import build
+    from formation.scenario.loading import build
 
     with pytest.raises(ScenarioError) as here:
         build(bad.tree, bad.source)

@@ -1,4 +1,4 @@
-"""The compiled fast path (formation.fast) against the numpy engine.
+"""The compiled fast path (formation.engine.fast) against the numpy engine.
 
 Every bundled scenario, a batch of random designs within the design bounds:
 the fast path must give the numpy path's outcome (steps, failures, settled,
@@ -18,10 +18,11 @@ import numpy as np
 import pytest
 
 import formation
-from formation import engine, fast
-from formation.fast import drivers
-from formation.fast.compose import compose
-from formation.backends import CompiledBackend, NumpyBackend, choose
+from formation.engine import numpy_engine as engine
+from formation.engine import fast
+from formation.engine.fast import drivers
+from formation.engine.fast.compose import compose
+from formation.engine.backends import CompiledBackend, NumpyBackend, choose
 from formation.plugins.checks import AgentSeparation, FiniteState
 from formation.plugins.schedules import ConstantSchedule, HysteresisDistanceSwitch
 from formation.plugins.terms import LeaderVelocityMatch
@@ -458,7 +459,7 @@ VARIANTS_3D = {     # name: (overrides, settling cap)
 
 
 def scenario_3d(overrides=None):
-    from formation.scenario import scenario_from_text
+    from formation.scenario.loading import scenario_from_text
 
     return scenario_from_text(SCENARIO_3D, "<fast-3d>", overrides)
 
@@ -530,7 +531,7 @@ def test_loop_vectorizer_is_off_only_while_a_loop_compiles():
     import numba
     from numba.core.compiler_lock import global_compiler_lock
 
-    from formation.fast.atomics import scalar_loops
+    from formation.engine.fast.atomics import scalar_loops
 
     before = numba.config.LOOP_VECTORIZE
     with pytest.raises(RuntimeError, match="compile failed"):
@@ -542,11 +543,11 @@ def test_loop_vectorizer_is_off_only_while_a_loop_compiles():
 
 
 def test_the_step_loop_compiles_in_a_second_process(paper, tmp_path):
-    """The helper process of a first compile (formation.fast.aside) imports the generated
+    """The helper process of a first compile (formation.engine.fast.aside) imports the generated
     module and builds its step loop (here: loads it from the cache this session filled); a
     helper that cannot import its file fails without raising here (the loop then compiles
     in this process)."""
-    from formation.fast import aside, drivers
+    from formation.engine.fast import aside, drivers
 
     module, _ = drivers.loop_for(paper.model)
     fast.warmup(paper.model)
@@ -568,7 +569,7 @@ def test_a_filled_cache_loads_both_parts_and_starts_no_helper(paper, tmp_path):
     fast.warmup(paper.model)              # the cache is filled by now
     code = ("import formation\n"
             "from formation import fast\n"
-            "from formation.fast import aside, drivers\n"
+            "from formation.engine.fast import aside, drivers\n"
             "def refuse(module):\n"
             "    raise AssertionError('a helper process was started')\n"
             "aside.start = refuse\n"

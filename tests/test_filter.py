@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import formation
-import formation.fast
+import formation.engine.fast
 from formation.interfaces import StepContext
 from formation.plugins import filter_qp as fq
 from formation.plugins.filters import CBF, screen
@@ -211,7 +211,7 @@ def test_the_compiled_loop_is_keyed_on_filter_qp_too():
     generated loop's digest (every file beside a kernel module is part of it)."""
     from pathlib import Path
 
-    from formation.fast.loopfile import _sources
+    from formation.engine.fast.loopfile import _sources
 
     files = _sources(["formation.plugins.filter_kernels"])
     assert Path(fq.__file__).resolve() in {f.resolve() for f in files}
@@ -297,9 +297,9 @@ def test_batch_equals_one_by_one_and_the_filter_s_params_are_per_candidate():
     assert set(params.components["filter"]) == {"gamma", "obstacle_margin", "agent_margin",
                                                 "braking"}
     params.components["filter"]["gamma"][1] = 0.5
-    batch = formation.engine.run(scenario.model, params)
+    batch = formation.engine.numpy_engine.run(scenario.model, params)
     for k in range(2):
-        single = formation.engine.run(scenario.model, params.subset(np.array([k])))
+        single = formation.engine.numpy_engine.run(scenario.model, params.subset(np.array([k])))
         for name, values in batch.metrics.items():
             assert np.array_equal(values[k:k + 1], single.metrics[name], equal_nan=True), name
 
@@ -377,17 +377,17 @@ def test_paper_safe_is_paper_with_the_filter():
 
 
 def test_the_compiled_backend_runs_a_filtered_model():
-    from formation.backends import CompiledBackend, choose
+    from formation.engine.backends import CompiledBackend, choose
 
     pytest.importorskip("numba")
     model = formation.load_scenario("paper-safe").model
-    assert formation.fast.supports(model), formation.fast.unsupported(model)
+    assert formation.engine.fast.supports(model), formation.engine.fast.unsupported(model)
     assert isinstance(choose(model), CompiledBackend)
 
 
 def test_a_filter_without_kernels_leaves_the_model_to_numpy():
     """A test double: a CBF subclass with its own numpy method and no kernels of its own."""
-    from formation.backends import NumpyBackend, choose
+    from formation.engine.backends import NumpyBackend, choose
 
     class PlainCBF(CBF):
         def filter(self, ctx, acceleration, params, state, dt):
@@ -398,7 +398,7 @@ def test_a_filter_without_kernels_leaves_the_model_to_numpy():
     double = PlainCBF.__new__(PlainCBF)
     double.__dict__.update(model.filter.__dict__)
     model.filter = double
-    problems = formation.fast.unsupported(model)
+    problems = formation.engine.fast.unsupported(model)
     assert any(p.startswith("controller.filter") for p in problems), problems
     assert isinstance(choose(model), NumpyBackend)
     result = NumpyBackend().run(model, scenario.candidate_params(np.array([FMINCON])))
@@ -413,8 +413,8 @@ def _with_states(model, positions, velocities):
 
 def test_the_compiled_filter_is_the_numpy_engine_bit_for_bit():
     """paper-safe: the reference designs, random designs, and draws of the noise."""
-    from formation.backends import CompiledBackend, NumpyBackend
-    from formation.draws import DrawSet
+    from formation.engine.backends import CompiledBackend, NumpyBackend
+    from formation.robust.draws import DrawSet
 
     pytest.importorskip("numba")
     scenario = formation.load_scenario("paper-safe")
@@ -454,7 +454,7 @@ def test_the_compiled_filter_is_the_numpy_engine_bit_for_bit():
 
 
 def test_filter_metrics_without_a_filter_report_nothing_on_both_backends():
-    from formation.backends import CompiledBackend, NumpyBackend
+    from formation.engine.backends import CompiledBackend, NumpyBackend
 
     pytest.importorskip("numba")
     kinds = ["filter-min-barrier", "filter-active-steps", "filter-infeasible-steps",
@@ -463,7 +463,7 @@ def test_filter_metrics_without_a_filter_report_nothing_on_both_backends():
         "time.horizon": 30.0, "metrics": [{"kind": k} for k in ["min-agent-distance", *kinds]]})
     model = scenario.model
     assert model.filter is None and any(m.result_name == "min_barrier" for m in model.metrics)
-    assert formation.fast.supports(model)
+    assert formation.engine.fast.supports(model)
     params = scenario.candidate_params(np.array([FMINCON]))
     compiled, numpy = CompiledBackend(threads=1).run(model, params), NumpyBackend().run(model, params)
     for name in numpy.metrics:

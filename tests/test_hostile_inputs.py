@@ -35,7 +35,7 @@ BYTES = 2**30
 def warm_imports():
     """Import what the commands import, so the 5 s limit times the input, not a cold start."""
     from formation.registry import registry
-    from formation.study import run_study  # noqa: F401
+    from formation.studies.optimisation_run import run_study  # noqa: F401
 
     for name in ("interior-point", "ga"):
         registry().get("optimisers", name)
@@ -171,7 +171,7 @@ def test_a_large_file_with_an_early_error_is_fast(tmp_path):
 
 def test_a_bom_is_tolerated():
     text = (HOSTILE.parent / "base.yaml").read_bytes()
-    assert formation.scenario.scenario_from_text(b"\xef\xbb\xbf" + text, "bom.yaml").name == "base"
+    assert formation.scenario.loading.scenario_from_text(b"\xef\xbb\xbf" + text, "bom.yaml").name == "base"
 
 
 def test_the_api_refuses_wrong_types_with_the_toolkits_errors():
@@ -183,7 +183,7 @@ def test_the_api_refuses_wrong_types_with_the_toolkits_errors():
 
 # -- hypothesis: mutations of the bundled scenarios ----------------------------------------
 def bundled_texts() -> list[str]:
-    return [formation.scenario.resolve(name)[1] for name in formation.bundled_names()]
+    return [formation.scenario.loading.resolve(name)[1] for name in formation.bundled_names()]
 
 
 def paths_of(tree, prefix=()):
@@ -212,7 +212,7 @@ def replace_at(tree, path, value):
 
 def assert_loads_or_refuses(data, source="mutated.yaml"):
     try:
-        formation.scenario.scenario_from_text(data, source)
+        formation.scenario.loading.scenario_from_text(data, source)
     except FormationError as exc:
         assert "\n" not in str(exc).strip(), str(exc)
 

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import formation.testing as kit
-from formation import fast
+from formation.engine import fast
 from formation.kernels import MetricKernels, NoKernel, Packed, ScheduleKernels, TermKernels, kernel
 from formation.plugins.metrics import MinAgentDistance
 from formation.plugins.schedules import LatchedDistanceSwitch

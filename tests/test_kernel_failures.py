@@ -2,7 +2,7 @@
 
 Raised in the compiled step loop (a C callback) the exception cannot propagate;
 before, numba printed it and the candidate's numbers were taken for a finished
-run's (formation.fast.raised). Every test runs one composition (compiled once).
+run's (formation.engine.fast.raised). Every test runs one composition (compiled once).
 """
 
 import ctypes
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 import formation
-from formation import fast
+from formation.engine import fast
 from formation.errors import PluginFailure
-from formation.fast import raised
+from formation.engine.fast import raised
 from raising_kernels import CountOrRaise, GuardOrRaise, MatchOrRaise
 
 pytestmark = pytest.mark.skipif(not fast.available(), reason="numba is not installed")
@@ -51,7 +51,7 @@ def test_kernels_that_raise_nothing_run_on_both_backends(references):
     assert fast.supports(model), fast.unsupported(model)
     params = params_for(scenario, references, [0.5, 0.9])
     compiled = fast.run(model, params, threads=1)
-    numpy_run = formation.engine.run(model, params)
+    numpy_run = formation.engine.numpy_engine.run(model, params)
     np.testing.assert_array_equal(compiled.metrics["observed_steps"],
                                   numpy_run.metrics["observed_steps"])
     np.testing.assert_array_equal(compiled.steps, numpy_run.steps)
@@ -62,7 +62,7 @@ def failures(model, params, threads):
     with pytest.raises(PluginFailure) as compiled:
         fast.run(model, params, threads=threads)
     with pytest.raises(PluginFailure) as on_numpy:
-        formation.engine.run(model, params)
+        formation.engine.numpy_engine.run(model, params)
     return compiled.value, on_numpy.value
 
 

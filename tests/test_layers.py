@@ -34,15 +34,11 @@ PACKAGES = {"formation": "formation", "plugins": "formation.plugins", "cli": "fo
 LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("base", ("errors", "suggest", "yamlio", "frozen", "notices", "output")),
     ("contracts", ("params", "interfaces", "optimiser", "kernels")),
-    ("engine", ("engine", "engine_data", "fast")),
+    ("engine", ("engine", "fast")),
     ("registry", ("registry",)),
-    ("scenario", ("validate", "overrides", "initial", "design", "design_section", "metric_names",
-                  "objective", "robust", "uncertainty", "scenario_sections", "scenario")),
-    ("execution", ("backends", "executors")),
-    ("api", ("api", "draws", "robust_problem", "problem", "records", "rundir", "study", "front",
-             "pareto_extremes", "pareto_refine", "pareto_seeds", "pareto_study", "analysis", "figures", "plotting",
-             "plot_robust", "run_records", "run_report", "stability_study", "studies", "testing",
-             "__init__")),
+    ("scenario", ("scenario",)),
+    ("execution", ("execution",)),
+    ("api", ("api", "robust", "studies", "runs", "analysis", "figures", "testing", "__init__")),
     ("plugins", ("plugins",)),
     ("cli", ("cli",)),
 ]
@@ -55,19 +51,14 @@ CONTRACTS = ("formation.interfaces", "formation.params", "formation.optimiser", 
 CLI_SHARED = ("common", "progress", "validation")
 
 #: Modules that are part of one command (``module -> command module``), not commands themselves.
-CLI_PARTS = {"simulate_many": "simulate", "plugins_json": "plugins_cmd"}
+CLI_PARTS = {"plugins_json": "plugins_cmd"}
 
 #: Modules whose imports are not checked yet, each with the issue that removes the entry
 #: (a package name covers its submodules).
 ALLOWED_MODULES: dict[str, str] = {}
 
 #: Known single violations: (importer, target, why). Each must still match an import.
-ALLOWED = [
-    # formation.evaluate (robust.evaluate, the API entry point) lives beside the robust spec
-    # types that the scenario layer parses: it belongs in the API layer (robust_problem or a
-    # module of its own); robust.py is not this change's to split
-    ("formation.robust", "formation.draws", "robust.evaluate belongs in the API layer"),
-]
+ALLOWED: list[tuple[str, str, str]] = []
 
 
 # -- the import graph ---------------------------------------------------------------------
@@ -119,7 +110,7 @@ def imports(module: str) -> list[tuple[str, int]]:
                 target = ".".join(base + ([node.module] if node.module else []))
             else:
                 target = node.module or ""
-            # `from formation import fast` imports the module formation.fast
+            # `from formation import fast` imports the module formation.engine.fast
             for alias in node.names:
                 sub = f"{target}.{alias.name}"
                 found.append((sub if sub in MODULES else target, node.lineno))
@@ -211,6 +202,62 @@ def test_every_allowance_is_still_needed():
     assert not stale, "allow-list entries that match nothing: " + "; ".join(stale)
 
 
+def import_cycles() -> list[list[str]]:
+    """Every strongly connected set of two or more modules in the import graph (Tarjan).
+
+    Imports inside functions count: they hide a cycle from the interpreter, not from a reader.
+    A module importing its own package (``from formation import __version__``) is an edge to
+    the package's ``__init__``, whose names are imported lazily.
+    """
+    graph = {module: sorted({t for t, _ in imports(module) if t in MODULES and t != module})
+             for module in MODULES}
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    cycles = []
+
+    def visit(node: str) -> None:
+        index[node] = low[node] = len(index)
+        stack.append(node)
+        on_stack.add(node)
+        for target in graph[node]:
+            if target not in index:
+                visit(target)
+                low[node] = min(low[node], low[target])
+            elif target in on_stack:
+                low[node] = min(low[node], index[target])
+        if low[node] == index[node]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == node:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for module in graph:
+        if module not in index:
+            visit(module)
+    return cycles
+
+
+def test_no_import_cycles():
+    cycles = import_cycles()
+    assert not cycles, "import cycles (each line one set of modules that import each other):\n" + \
+        "\n".join(" <-> ".join(c) for c in cycles)
+
+
+def test_the_cycle_finder_sees_a_cycle(monkeypatch):
+    fake = {"formation.a": [("formation.b", 1)], "formation.b": [("formation.c", 1)],
+            "formation.c": [("formation.a", 3)], "formation.d": [("formation.a", 1)]}
+    monkeypatch.setitem(globals(), "MODULES", dict.fromkeys(fake))
+    monkeypatch.setitem(globals(), "imports", lambda module: fake[module])
+    assert import_cycles() == [["formation.a", "formation.b", "formation.c"]]
+
+
 def test_the_checker_sees_a_violation():
     """The walk itself works: a plug-in import in the core and an upward import are found."""
     tree = ast.parse("from formation.plugins.obstacles import Circle\nfrom ..registry import x\n")
@@ -247,7 +294,7 @@ def test_the_compiled_path_names_no_plugin_class():
     pattern = re.compile(r"\b(" + "|".join(sorted(map(re.escape, names))) + r")\b")
     hits = []
     for module, path in MODULES.items():
-        if module == "formation.fast" or module.startswith("formation.fast."):
+        if module == "formation.engine.fast" or module.startswith("formation.engine.fast."):
             for number, line in enumerate(path.read_text(encoding="utf-8").splitlines(), start=1):
                 for match in pattern.finditer(line):
                     hits.append(f"{module}:{number}: {match.group(0)}")
@@ -264,3 +311,20 @@ def test_every_package_is_installed():
              if p.parent != ROOT / "formation" else "formation"
              for p in (ROOT / "formation").rglob("__init__.py") if "__pycache__" not in p.parts}
     assert found <= listed, f"pyproject.toml [tool.setuptools] packages misses {sorted(found - listed)}"
+
+
+def test_the_old_compiled_path_still_imports_with_a_warning():
+    """A kernel plug-in's tests written against 0.x (``formation.fast.supports``) keep working."""
+    import importlib
+    import sys
+    import warnings
+
+    import formation.engine.fast as moved
+
+    sys.modules.pop("formation.fast", None)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        old = importlib.import_module("formation.fast")
+    assert any(issubclass(w.category, DeprecationWarning) and "formation.engine.fast" in str(w.message)
+               for w in caught)
+    assert old.supports is moved.supports and old.unsupported is moved.unsupported

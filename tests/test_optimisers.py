@@ -5,7 +5,7 @@ import pytest
 
 import formation
 from formation.optimiser import optimise
-from formation.problem import Problem
+from formation.studies.problem import Problem
 from formation.registry import registry
 
 METHODS = registry().names("optimisers")

@@ -9,7 +9,8 @@ from click.testing import CliRunner
 import formation
 from formation.cli.main import formation as cli
 from formation.cli.main import main
-from formation.front import ParetoError, knee_point, non_dominated, resolve_objectives, run_pareto
+from formation.studies.pareto.dominance import knee_point, non_dominated
+from formation.studies.pareto.front import ParetoError, resolve_objectives, run_pareto
 
 OBJECTIVES = ["settling_time", "min_obstacle_distance"]
 
@@ -107,7 +108,7 @@ def test_the_start_designs_are_evaluated_first(capped):
 
 
 def test_an_extreme_search_gets_its_share_of_the_budget(capped):
-    from formation.pareto_extremes import ExtremeSearch
+    from formation.studies.pareto.extremes import ExtremeSearch
 
     _, problem, record = run_pareto(capped, OBJECTIVES, budget=200, seed=3, pop_size=12,
                                     extremes=ExtremeSearch("random-search", (0.25, 0.1)))
@@ -119,8 +120,8 @@ def test_an_extreme_search_gets_its_share_of_the_budget(capped):
 
 
 def test_seeds_share_one_reference_point(capped):
-    from formation.front import hypervolume
-    from formation.pareto_seeds import run_pareto_seeds
+    from formation.studies.pareto.dominance import hypervolume
+    from formation.studies.pareto.seeds import run_pareto_seeds
 
     spread, records = run_pareto_seeds(capped, OBJECTIVES, budget=100, seeds=[0, 1], pop_size=12)
     summary = spread.summary()
@@ -201,7 +202,8 @@ def assert_one_line_error(code: int, err: str, fragment: str) -> None:
 def test_robust_front_is_feasible_over_every_draw(paper):
     import dataclasses
 
-    from formation.robust import RobustSpec, Statistic, evaluate
+    from formation.scenario.robust_spec import RobustSpec, Statistic
+    from formation.robust.evaluation import evaluate
 
     spec = dataclasses.replace(paper.objective, robust=RobustSpec(Statistic("worst"), draws=4, seed=3))
     front, problem, record = run_pareto(paper, OBJECTIVES, budget=40, seed=1, pop_size=10, spec=spec)
@@ -238,7 +240,7 @@ class _Record:
 
 
 def test_front_designs_spread_along_the_front_and_keep_its_ends():
-    from formation.pareto_refine import front_designs
+    from formation.studies.pareto.refine import front_designs
 
     design = np.arange(7, dtype=float)[:, None]
     minimised = np.array([[6, 0], [5, 1], [4, 2], [3, 3], [2, 4], [1, 5], [9, 9]], dtype=float)
@@ -251,8 +253,8 @@ def test_front_designs_spread_along_the_front_and_keep_its_ends():
 
 
 def test_the_refinement_spends_the_last_share_of_the_budget_near_the_front(capped):
-    from formation.pareto_extremes import ExtremeSearch
-    from formation.pareto_refine import Refinement
+    from formation.studies.pareto.extremes import ExtremeSearch
+    from formation.studies.pareto.refine import Refinement
 
     largest = 0.01
     _, problem, record = run_pareto(capped, OBJECTIVES, budget=200, seed=3, pop_size=12,
@@ -269,8 +271,8 @@ def test_the_refinement_spends_the_last_share_of_the_budget_near_the_front(cappe
 
 
 def test_the_refinement_is_part_of_the_study_identity():
-    from formation.pareto_refine import Refinement
-    from formation.pareto_seeds import plain_options
+    from formation.studies.pareto.refine import Refinement
+    from formation.studies.pareto.seeds import plain_options
 
     assert plain_options({"refinement": Refinement(0.15)})["refinement"] == {"share": 0.15,
                                                                             "steps": [1e-3, 5e-2]}
@@ -278,7 +280,7 @@ def test_the_refinement_is_part_of_the_study_identity():
 
 
 def test_refinement_shares_are_checked():
-    from formation.pareto_refine import Refinement, RefinementError, check_shares
+    from formation.studies.pareto.refine import Refinement, RefinementError, check_shares
 
     with pytest.raises(RefinementError, match="--refine-share: expected a number >= 0 and < 1"):
         Refinement(1.0)

@@ -20,9 +20,9 @@ import yaml
 import formation
 import formation.interfaces as contracts
 import formation.testing
-from formation import fast
+from formation.engine import fast
 from formation.analysis import analyse
-from formation.backends import CompiledBackend, NumpyBackend
+from formation.engine.backends import CompiledBackend, NumpyBackend
 from formation.analysis.closedloop import AnalysisError
 from formation.figures.canvas import leader_passage
 from formation.figures.paths import plot_paths
@@ -60,7 +60,7 @@ def with_design(scenario, *extra):
     tree["design"] += list(extra)
     for reference in tree.get("references", []):
         reference["design"] += [v["initial"] for v in extra]
-    return formation.scenario.scenario_from_text(yaml.safe_dump(tree))
+    return formation.scenario.loading.scenario_from_text(yaml.safe_dump(tree))
 
 
 def designs_of(scenario, extra_columns, seed=0, random=8):
@@ -216,7 +216,7 @@ def test_with_design_writes_the_drag_and_the_radius():
     tree = scenario.with_design(np.r_[scenario.references[1]["design"][:6], 0.125, 7.5])
     assert tree["dynamics"]["drag"] == 0.125
     assert tree["obstacles"][0]["radius"] == 7.5
-    again = formation.scenario.scenario_from_text(yaml.safe_dump(tree))
+    again = formation.scenario.loading.scenario_from_text(yaml.safe_dump(tree))
     assert again.design.initial[-2:].tolist() == [0.125, 7.5]
 
 
@@ -311,7 +311,7 @@ def integral_scenario():
                                                     if k != "limit"}   # the design sets it
     tree["controller"]["gains"]["cruise"]["ring_integral"] = 0.0
     tree["controller"]["gains"]["avoidance"]["ring_integral"] = 0.01   # the design's initial ki
-    scenario = formation.scenario.scenario_from_text(yaml.safe_dump(tree))
+    scenario = formation.scenario.loading.scenario_from_text(yaml.safe_dump(tree))
     return with_design(scenario, {"name": "ki", "sets": "controller.gains.avoidance.ring_integral",
                                   "lower": 0.0, "upper": 0.05, "initial": 0.01},
                        {"name": "windup", "sets": "controller.terms.ring_integral.limit",
@@ -350,7 +350,7 @@ def test_the_integral_pulls_the_ring_in_to_its_radius():
     tree["controller"]["gains"]["avoidance"]["ring_integral"] = 0.05
     tree["time"]["horizon"] = 600.0
     tree["settling"]["hold"] = 200.0         # the run goes on while the integral works
-    scenario = formation.scenario.scenario_from_text(yaml.safe_dump(tree))
+    scenario = formation.scenario.loading.scenario_from_text(yaml.safe_dump(tree))
     fmincon = scenario.references[1]["design"]
     distance = {}
     for ki in (0.0, 0.05):

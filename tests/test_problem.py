@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import formation
-from formation.problem import BudgetExhausted, Problem
+from formation.studies.problem import BudgetExhausted, Problem
 
 FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
 OBSTACLE_HIT = [20, 30, 50, 20, 0, 50]       # no obstacle repulsion: the swarm flies into it
@@ -69,7 +69,7 @@ def test_cache_replays_without_simulating(paper, monkeypatch):
     evaluation = first.evaluate([FMINCON])
     cache = {tuple(evaluation.design[0]): evaluation.take([0])}
     replay = Problem(paper, budget=5, cache=cache)
-    monkeypatch.setattr("formation.problem.simulate", lambda *a, **k: pytest.fail("simulated"))
+    monkeypatch.setattr("formation.studies.problem.simulate", lambda *a, **k: pytest.fail("simulated"))
     again = replay.evaluate([FMINCON])
     assert again.objective[0] == evaluation.objective[0] and replay.evaluations == 1
 
@@ -93,7 +93,7 @@ class RejectObstacleless:
 def test_prefilter_rejects_without_simulating(paper, monkeypatch):
     problem = Problem(paper, budget=5, prefilter=RejectObstacleless())
     calls = []
-    import formation.problem as module
+    import formation.studies.problem as module
     real = module.simulate
     monkeypatch.setattr(module, "simulate", lambda s, d, **k: calls.append(len(d)) or real(s, d, **k))
     evaluation = problem.evaluate([FMINCON, OBSTACLE_HIT])

@@ -24,8 +24,8 @@ from click.testing import CliRunner
 import formation
 from formation.cli.main import main
 from formation.errors import PluginFailure
-from formation.rundir import RunDirectory
-from formation.study import StudyError, run_study
+from formation.runs.directory import RunDirectory
+from formation.studies.optimisation_run import StudyError, run_study
 
 GA = {"pop_size": 6}
 
@@ -60,7 +60,7 @@ def test_resume_with_another_set_is_refused_naming_the_field(tmp_path, capped):
 
 def test_resume_after_editing_the_scenario_file_is_refused(tmp_path):
     source = tmp_path / "mine.yaml"
-    text = formation.scenario.resolve("paper")[1]
+    text = formation.scenario.loading.resolve("paper")[1]
     source.write_text(text + "\n", encoding="utf-8")
     code, _, _ = cli("optimize", str(source), "--method", "ga", "--budget", "6", "--option", "pop_size=6",
                      "--set", "objective.cap=60", "--out", str(tmp_path / "run"))

@@ -10,9 +10,9 @@ import pytest
 
 import formation
 from formation.errors import ScenarioError
-from formation.problem import Problem
-from formation.robust import (RobustError, RobustSpec, Statistic, evaluate, failure_interval,
-                              parse_statistic)
+from formation.studies.problem import Problem
+from formation.scenario.robust_spec import RobustError, RobustSpec, Statistic, parse_statistic
+from formation.robust.evaluation import evaluate, failure_interval
 
 FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
 GA = [91.9202, 1.5019, 82.4238, 14.4036, 34.2422, 409.6430]
@@ -218,7 +218,7 @@ def test_racing_keeps_every_competitive_candidate_exact():
 
 
 def test_robust_optimisation_records_per_candidate_statistics(tmp_path):
-    from formation.study import run_study
+    from formation.studies.optimisation_run import run_study
 
     problem = robust_problem(draws=4)
     result, problem = run_study(problem.scenario, "random-search", {"batch": 10}, 20, 0,
@@ -265,14 +265,14 @@ def test_extra_draws_join_the_training_draws():
     assert "extra_draws" not in robust_problem(draws=4).spec.robust.as_dict()
     evaluation = problem.evaluate(np.array([FMINCON]))
     worst = np.nanmax(evaluate(paper(), FMINCON, draws=4, seed=4).settling_time)
-    from formation.robust_problem import RobustEvaluator
+    from formation.robust.objective import RobustEvaluator
     alone = RobustEvaluator(problem.scenario, problem.spec, draw_values=list(extra))
     assert evaluation.objective[0] == max(worst, np.nanmax(alone.inspect(np.array(FMINCON)).values))
 
 
 def test_hardest_failures_come_first_and_the_validated_round_is_chosen():
-    from formation.robust_problem import DrawCheck
-    from formation.studies import _choose_round
+    from formation.robust.objective import DrawCheck
+    from formation.studies.optimize import _choose_round
 
     check = DrawCheck(np.array([True, False, True, True]), np.array([np.nan, 30.0, np.nan, np.nan]),
                       np.array([0.1, 0.0, 0.4, 0.1]))
@@ -289,8 +289,8 @@ WEAK = [5.0, 0.0, 1.0, 1.0, 90.0, 20.0]
 
 
 def test_a_validated_study_adds_the_failed_validation_draws(tmp_path):
-    from formation.robust import Validation
-    from formation.robust_problem import RobustEvaluator
+    from formation.robust.evaluation import Validation
+    from formation.robust.objective import RobustEvaluator
 
     start = paper(**{"objective.failure": "constraint",
                      **{f"design[{i}].initial": v for i, v in enumerate(WEAK)}})

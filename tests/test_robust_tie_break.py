@@ -10,9 +10,9 @@ import pytest
 
 import formation
 from cli_runner import assert_refused, run
-from formation.problem import Problem
-from formation.robust import (TIE_WEIGHT, RobustSpec, Statistic, evaluate, parse_statistic,
-                              tie_broken)
+from formation.studies.problem import Problem
+from formation.scenario.robust_spec import TIE_WEIGHT, RobustSpec, Statistic, parse_statistic, tie_broken
+from formation.robust.evaluation import evaluate
 
 FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
 GA = [91.9202, 1.5019, 82.4238, 14.4036, 34.2422, 409.6430]

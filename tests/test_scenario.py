@@ -8,7 +8,7 @@ import yaml
 
 import formation
 from formation.errors import ScenarioError
-from formation.scenario import bundled_names, scenario_from_text
+from formation.scenario.loading import bundled_names, scenario_from_text
 
 # file in tests/data, line, dotted path, words the message must contain
 BAD_FILES = [

@@ -1,4 +1,4 @@
-"""Splicing a generated phase into the step loop (formation.fast.splice): the loop's source
+"""Splicing a generated phase into the step loop (formation.engine.fast.splice): the loop's source
 must mean what the phase functions meant, call by call, for every composition."""
 
 import ast
@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from formation import bundled_names, load_scenario
-from formation.fast import frame, generate
-from formation.fast.compose import compose, layout_of
-from formation.fast.splice import Phase, splice_calls
+from formation.engine.fast import frame, generate
+from formation.engine.fast.compose import compose, layout_of
+from formation.engine.fast.splice import Phase, splice_calls
 
 CONTEXT = """def _context(t, r):
     lod = 0.0

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import formation
-from formation.study import StudyError, run_study
+from formation.studies.optimisation_run import StudyError, run_study
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +29,7 @@ def test_best_yaml_resimulates_to_the_reported_objective(tmp_path, capped):
     result, _ = run_study(capped, "random-search", {"batch": 4}, 8, 1, tmp_path)
     again = formation.load_scenario(tmp_path / "best.yaml")
     assert np.array_equal(again.design.initial, result.best_design)
-    from formation.problem import Problem
+    from formation.studies.problem import Problem
 
     assert Problem(again, budget=1).evaluate(again.design.initial).objective[0] == result.best_objective
     simulated = formation.simulate(again)  # the cap belongs to the problem, not to simulate
@@ -44,7 +44,7 @@ def test_interrupted_run_resumes_from_its_records(tmp_path, capped, monkeypatch)
     lines = (part / "evaluations.csv").read_text().splitlines()
     (part / "evaluations.csv").write_text("\n".join(lines[:8]) + "\n" + lines[8][:10])  # cut mid-row
     calls = []
-    import formation.problem as problem_module
+    import formation.studies.problem as problem_module
     real = problem_module.simulate
     monkeypatch.setattr(problem_module, "simulate", lambda s, d, **k: calls.append(len(d)) or real(s, d, **k))
     resumed, _ = run_study(capped, "ga", {"pop_size": 6}, 18, 4, part)

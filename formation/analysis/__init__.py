@@ -18,8 +18,8 @@ python-control and scipy are imported only inside the functions that use them.
 
 from __future__ import annotations
 
-from .closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
-from .equilibrium import EquilibriumResult, equilibrium, ring_balance_radius, ring_radius
+from formation.analysis.closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
+from formation.analysis.equilibrium import EquilibriumResult, equilibrium, ring_balance_radius, ring_radius
 
 __all__ = ["AnalysisError", "ClosedLoop", "OperatingPoint", "operating_point", "EquilibriumResult",
            "equilibrium", "ring_radius", "ring_balance_radius", "analyse", "root_locus",
@@ -29,15 +29,15 @@ __all__ = ["AnalysisError", "ClosedLoop", "OperatingPoint", "operating_point", "
 def __getattr__(name):
     if name in ("analyse", "root_locus", "Analysis", "plot_pole_map", "plot_root_locus",
                 "plot_settling"):
-        from . import report
+        from formation.analysis import report
 
         return getattr(report, name)
     if name == "StabilityPrefilter":
-        from .prefilter import StabilityPrefilter
+        from formation.analysis.prefilter import StabilityPrefilter
 
         return StabilityPrefilter
     if name in ("linearise", "Linearisation", "nonlinear_system", "loop_margins"):
-        from . import linearise as module
+        from formation.analysis import linearise as module
 
         return getattr(module, name)
     raise AttributeError(f"module 'formation.analysis' has no attribute {name!r}")

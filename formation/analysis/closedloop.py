@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..errors import FormationError
-from ..interfaces import Dynamics, StatefulTerm, StepContext
-from .plant import CBRT_EPS, AnalysisPlant
+from formation.errors import FormationError
+from formation.interfaces import Dynamics, StatefulTerm, StepContext
+from formation.analysis.plant import CBRT_EPS, AnalysisPlant
 
 
 class AnalysisError(FormationError):

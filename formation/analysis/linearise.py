@@ -38,8 +38,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .closedloop import ClosedLoop
-from .equilibrium import symmetries
+from formation.analysis.closedloop import ClosedLoop
+from formation.analysis.symmetry import symmetries
 
 STABILITY_TOL = 1e-8
 """A pole is on the imaginary axis when ``|Re| <= STABILITY_TOL * max(1, max |pole|)``."""

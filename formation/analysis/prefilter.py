@@ -25,9 +25,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from .closedloop import ClosedLoop, initial_offsets, operating_point
-from .equilibrium import BOUND, symmetries
-from .linearise import STABILITY_TOL, closed_loop_matrices, quotient
+from formation.analysis.closedloop import ClosedLoop, initial_offsets, operating_point
+from formation.analysis.equilibrium import BOUND
+from formation.analysis.symmetry import symmetries
+from formation.analysis.linearise import STABILITY_TOL, closed_loop_matrices, quotient
 
 
 def _rotation(dim: int, angle: float) -> np.ndarray:

@@ -4,7 +4,7 @@
 ``Analysis.to_dict()`` is what ``formation analyze --json`` prints,
 ``Analysis.rows()`` its table. :func:`root_locus` sweeps one design variable;
 :func:`plot_pole_map` and :func:`plot_root_locus` draw them (matplotlib's Agg
-canvas, as :mod:`formation.plotting`).
+canvas, as :mod:`formation.figures.plotting`).
 """
 
 from __future__ import annotations
@@ -13,11 +13,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..output import format_number
-from .closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
-from .equilibrium import EquilibriumResult, equilibrium, nearest_equilibrium, ring_balance_radius, solve
-from .linearise import Linearisation, linearise, loop_margins, nonlinear_system
-from .settling import SettlingPrediction, predict_settling
+from formation.output import format_number
+from formation.analysis.closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
+from formation.analysis.equilibrium import EquilibriumResult, equilibrium, nearest_equilibrium, ring_balance_radius, solve
+from formation.analysis.linearise import Linearisation, linearise, loop_margins, nonlinear_system
+from formation.analysis.settling import SettlingPrediction, predict_settling
 
 
 def linearize_check(loop: ClosedLoop, offsets: np.ndarray, lin: Linearisation,
@@ -254,7 +254,7 @@ def locus_variable(scenario, name: str, mode_index: int):
     """The design variable ``name`` and its index, checked to move the poles of ``mode_index``."""
     names = scenario.design.names
     if name not in names:
-        from ..suggest import suggest
+        from formation.suggest import suggest
 
         raise AnalysisError(f"--locus-gain: unknown design variable {name!r}{suggest(name, names)}; "
                             f"design variables: {', '.join(names)}")

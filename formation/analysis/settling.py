@@ -32,7 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .closedloop import AnalysisError, ClosedLoop, operating_point
+from formation.analysis.closedloop import AnalysisError, ClosedLoop, operating_point
 
 FADE_FRACTION = 0.05
 """The obstacle's influence has faded below this fraction of the acceleration limit (of the
@@ -135,7 +135,7 @@ def obstacle_influence(loop: ClosedLoop, trace) -> np.ndarray:
 def passed_mask(model, trace, params=None) -> np.ndarray:
     """The leader has passed every obstacle, latched per obstacle, (T,).
 
-    ``params``: the traced design's :class:`~formation.engine.CandidateParams`
+    ``params``: the traced design's :class:`~formation.engine.numpy_engine.CandidateParams`
     (one row), for obstacles with tunables; the scenario's values without it.
     """
     steps = len(trace.time)
@@ -179,8 +179,8 @@ def predict_settling(scenario, design, equilibrium_of, linearise_fn,
     """
     import control
 
-    from ..api import simulate
-    from ..engine import run
+    from formation.api import simulate
+    from formation.engine.numpy_engine import run
 
     model = scenario.model
     out = SettlingPrediction(tolerance=tolerance_of(model), acceleration_limit=acceleration_limit(model))

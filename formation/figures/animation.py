@@ -23,8 +23,8 @@ import tempfile
 from pathlib import Path
 from typing import Sequence
 
-from ..errors import FormationError
-from .canvas import (LEADER_COLOR, agent_style, design_color, new_figure, obstacle_center,
+from formation.errors import FormationError
+from formation.figures.canvas import (LEADER_COLOR, agent_style, design_color, new_figure, obstacle_center,
                      obstacle_radius, settling_parameter)
 
 FORMATS = (".gif", ".mp4")

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import warnings
 
-from .canvas import axes_or_new, design_color, metric_units
+from formation.figures.canvas import axes_or_new, design_color, metric_units
 
 REFERENCE_COLORS = ("black", "C3", "0.45", "C9")
 REFERENCE_STYLES = ("--", ":", "-.", (0, (6, 2)))

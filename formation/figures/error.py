@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from .canvas import axes_or_new, design_color, settling_parameter, timeline
+from formation.figures.canvas import axes_or_new, design_color, settling_parameter, timeline
 
 CLOCK_RULES = {
     "paper-settling": ("counted from the gain switch: steps in avoidance mode with the error at or "

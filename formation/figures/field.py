@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from .canvas import (LEADER_COLOR, agent_style, index_at, new_figure, obstacle_center,
+from formation.figures.canvas import (LEADER_COLOR, agent_style, index_at, new_figure, obstacle_center,
                      obstacle_radius)
 
 POTENTIALS = ("obstacle-power-repulsion", "leader-ring-spring", "inverse-distance-repulsion",

@@ -1,7 +1,7 @@
 """When the safety filter acted in a recorded run: its intervals, counts and peaks, and a figure.
 
 A scenario with ``controller.filter`` records, per observed step, what the
-filter did to that step's command (:class:`~formation.engine.Trace`'s
+filter did to that step's command (:class:`~formation.engine.numpy_engine.Trace`'s
 ``filter_active``, ``filter_change``, ``filter_infeasibility`` (T, A) and
 ``barrier`` (T,), the step context's fields of those names). Row ``k`` is
 the command held from ``time[k]`` to ``time[k] + dt``. An *interval* is a
@@ -15,7 +15,7 @@ quoted, and they are the same numbers (tested).
 
 from __future__ import annotations
 
-from .canvas import agent_style, new_figure
+from formation.figures.canvas import agent_style, new_figure
 
 FILTER_FIGURE = "filter.png"
 #: intervals listed by name in a report line before "and N more"

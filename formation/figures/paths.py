@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from typing import Sequence
 
-from .canvas import (LEADER_COLOR, Timeline, agent_style, draw_obstacles_2d, format_seconds,
+from formation.figures.canvas import (LEADER_COLOR, Timeline, agent_style, draw_obstacles_2d, format_seconds,
                      index_at, new_figure, obstacle_center, obstacle_clearance, obstacle_radius,
                      timeline)
 

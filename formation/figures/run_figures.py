@@ -24,7 +24,7 @@ import csv
 import sys
 from pathlib import Path
 
-from .safety import SAFETY_FILE, safety_summary
+from formation.figures.safety import SAFETY_FILE, safety_summary
 
 COMMAND_FILE = "command.json"
 
@@ -46,7 +46,7 @@ def write_command(out: Path) -> Path:
     """``command.json``: the command line as typed (defaults left out), its parameters, :func:`versions`."""
     import click
 
-    from ..output import json_ready, write_json
+    from formation.output import json_ready, write_json
 
     ctx = click.get_current_context(silent=True)
     line = " ".join(sys.argv) if ctx is None else command_line(ctx)
@@ -96,10 +96,10 @@ def _word(value) -> str:
 def write_simulation_figures(out: Path, scenario, trace, row: dict, label: str = "this design") -> None:
     """``paths.png`` and ``error.png`` of one recorded run, and ``filter.png`` (when the safety
     filter acted, :mod:`~formation.figures.filter_activity`) for a run with a safety filter."""
-    from ..output import save_figure
-    from .error import error_figure
-    from .filter_activity import FILTER_FIGURE, filter_activity, filter_figure
-    from .paths import plot_paths
+    from formation.output import save_figure
+    from formation.figures.error import error_figure
+    from formation.figures.filter_activity import FILTER_FIGURE, filter_activity, filter_figure
+    from formation.figures.paths import plot_paths
 
     save_figure(plot_paths(trace, scenario, row.get("settling_time")), out / "paths.png")
     save_figure(error_figure(scenario, [trace], [label], [row.get("settling_time")]), out / "error.png")
@@ -116,8 +116,8 @@ def write_best_design_figures(out: Path, scenario, design, label: str = "best de
     dict
         The simulated row (``SimulationResult.row``).
     """
-    from ..api import simulate
-    from ..output import write_json
+    from formation.api import simulate
+    from formation.output import write_json
 
     result = simulate(scenario, design, record=True)
     row = result.row(0)
@@ -130,8 +130,8 @@ def write_best_design_figures(out: Path, scenario, design, label: str = "best de
 
 def write_optimize_figures(out: Path, scenario, result, method: str) -> None:
     """A run of ``formation optimize``: convergence, best design's figures, command."""
-    from ..output import save_figure
-    from .convergence import convergence_figure
+    from formation.output import save_figure
+    from formation.figures.convergence import convergence_figure
 
     write_command(out)
     save_figure(convergence_figure({method: [result.history]}, scenario), out / "convergence.png")
@@ -141,8 +141,8 @@ def write_optimize_figures(out: Path, scenario, result, method: str) -> None:
 
 def write_compare_figures(out: Path, scenario, histories: dict, table: list[dict]) -> None:
     """A run of ``formation compare``: convergence of every method, the overall best's figures."""
-    from ..output import save_figure
-    from .convergence import convergence_figure
+    from formation.output import save_figure
+    from formation.figures.convergence import convergence_figure
 
     write_command(out)
     save_figure(convergence_figure(histories, scenario), out / "convergence.png")
@@ -152,11 +152,11 @@ def write_compare_figures(out: Path, scenario, histories: dict, table: list[dict
 
 def write_reproduce_figures(out: Path, scenario, report: dict) -> None:
     """A run of ``formation reproduce``: each method's figures, then the study's overlays."""
-    from ..api import simulate
-    from ..output import save_figure
-    from .convergence import convergence_figure
-    from .error import error_figure
-    from .paths import plot_paths
+    from formation.api import simulate
+    from formation.output import save_figure
+    from formation.figures.convergence import convergence_figure
+    from formation.figures.error import error_figure
+    from formation.figures.paths import plot_paths
 
     write_command(out)
     histories = {}

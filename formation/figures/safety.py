@@ -9,8 +9,8 @@ component's ``max_speed`` when it declares one.
 
 from __future__ import annotations
 
-from .canvas import obstacle_clearance
-from .filter_activity import filter_activity
+from formation.figures.canvas import obstacle_clearance
+from formation.figures.filter_activity import filter_activity
 
 SAFETY_FILE = "safety.json"
 

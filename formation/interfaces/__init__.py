@@ -29,11 +29,11 @@ The contracts live in submodules (:mod:`.component`, :mod:`.context`,
 
 from __future__ import annotations
 
-from .component import Component, Params
-from .context import StepContext, column
-from .control import ControllerTerm, GainSchedule, Limits, SafetyFilter, StatefulTerm
-from .motion import Dynamics, Leader, Obstacle
-from .observing import FailureCheck, Metric, SettlingMetric
+from formation.interfaces.component import Component, Params
+from formation.interfaces.context import StepContext, column
+from formation.interfaces.control import ControllerTerm, GainSchedule, Limits, SafetyFilter, StatefulTerm
+from formation.interfaces.motion import Dynamics, Leader, Obstacle
+from formation.interfaces.observing import FailureCheck, Metric, SettlingMetric
 
 __all__ = ["Component", "Params", "StepContext", "column", "Dynamics", "Leader", "Obstacle",
            "ControllerTerm", "StatefulTerm", "GainSchedule", "Limits", "SafetyFilter",

@@ -7,7 +7,7 @@ from typing import Any, ClassVar, Mapping
 
 import numpy as np
 
-from ..params import Param, bind_params
+from formation.params import Param, bind_params
 
 Params = Mapping[str, np.ndarray]
 """Per-candidate values of a component's tunable parameters, each ``(B,)``."""
@@ -97,7 +97,7 @@ class Component:
             Raise :class:`formation.kernels.NoKernel` for an option the
             kernels do not cover. The default packs nothing.
         """
-        from ..kernels import Packed
+        from formation.kernels import Packed
 
         return Packed()
 

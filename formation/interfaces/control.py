@@ -8,9 +8,9 @@ from typing import ClassVar
 
 import numpy as np
 
-from .component import Component, Params
-from .context import StepContext
-from .motion import Dynamics
+from formation.interfaces.component import Component, Params
+from formation.interfaces.context import StepContext
+from formation.interfaces.motion import Dynamics
 
 
 class ControllerTerm(Component, ABC):

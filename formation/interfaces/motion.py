@@ -8,7 +8,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .component import Component, Params
+from formation.interfaces.component import Component, Params
 
 
 class Dynamics(Component, ABC):

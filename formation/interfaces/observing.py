@@ -8,8 +8,8 @@ from typing import ClassVar, Mapping
 
 import numpy as np
 
-from .component import Component, Params
-from .context import StepContext
+from formation.interfaces.component import Component, Params
+from formation.interfaces.context import StepContext
 
 
 class FailureCheck(Component, ABC):

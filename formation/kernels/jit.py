@@ -2,7 +2,7 @@
 
 Without numba, :func:`compiled` returns the function unchanged and the
 compiled backend reports itself unavailable (every model then runs on numpy).
-The generated step loops (:mod:`formation.fast.loopfile`) are cached on disk
+The generated step loops (:mod:`formation.engine.fast.loopfile`) are cached on disk
 by numba, in files whose names cover every source they compile in; the
 helpers here are compiled into them.
 """

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .jit import INLINE, STEP, compiled, intrinsic, types
+from formation.kernels.jit import INLINE, STEP, compiled, intrinsic, types
 
 
 @intrinsic
@@ -154,7 +154,7 @@ def compile_cached() -> None:
     step loop passes it (1-D float64, the sum workspace's int64 (3, 64) and float64 (64,)).
 
     A first compile runs this while a second process compiles the step loop
-    (:mod:`formation.fast.aside`), which then loads the function from the
+    (:mod:`formation.engine.fast.aside`), which then loads the function from the
     cache instead of compiling it too. The two processes write the same
     entry of numba's index (one signature), the helper about seconds later.
     """

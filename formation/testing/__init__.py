@@ -152,16 +152,16 @@ itself: the module layout may change.
 
 from __future__ import annotations
 
-from .config import AGENTS, BATCH, DIMS, DT, INTERFACES, OBSTACLE_COUNTS, OPTIMISERS, RUN_STEPS
-from .contexts import make_context, make_run
-from .contexts import make_crowded_context
-from .filters import FILTERS, check_filter, check_filters  # the filters group
-from .kernels import (KERNEL_GROUPS, KERNEL_SEEDS, THIRD_PARTY_RTOL, KernelReport,
+from formation.testing.config import AGENTS, BATCH, DIMS, DT, INTERFACES, OBSTACLE_COUNTS, OPTIMISERS, RUN_STEPS
+from formation.testing.contexts import make_context, make_run
+from formation.testing.contexts import make_crowded_context
+from formation.testing.filters import FILTERS, check_filter, check_filters  # the filters group
+from formation.testing.kernels import (KERNEL_GROUPS, KERNEL_SEEDS, THIRD_PARTY_RTOL, KernelReport,
                       check_kernels, check_plugin_kernels, check_registered_kernels,
                       registered_kernel_plugins)
-from .optimisers import BUDGET
-from .report import ConformanceReport
-from .suite import check_optimiser, check_plugin, check_registered, registered_plugins
+from formation.testing.optimisers import BUDGET
+from formation.testing.report import ConformanceReport
+from formation.testing.suite import check_optimiser, check_plugin, check_registered, registered_plugins
 
 __all__ = ["check_plugin", "check_optimiser", "check_registered", "registered_plugins",
            "make_context", "make_run", "ConformanceReport", "INTERFACES", "OPTIMISERS", "BATCH",

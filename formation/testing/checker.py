@@ -13,10 +13,10 @@ import math
 import numpy as np
 import yaml
 
-from ..errors import PluginError
-from ..params import Param
-from .arrays import shape_words, yaml_equal
-from .config import AGENTS, BATCH, CONTEXT_GROUPS, OBSTACLE_COUNTS
+from formation.errors import PluginError
+from formation.params import Param
+from formation.testing.arrays import shape_words, yaml_equal
+from formation.testing.config import AGENTS, BATCH, CONTEXT_GROUPS, OBSTACLE_COUNTS
 
 UNKNOWN = "no_such_parameter_xyz"
 """The unknown keyword every plug-in must refuse."""
@@ -125,7 +125,7 @@ class Checker:
         self.passed("parameters round-trip through YAML")
 
     def _through_yaml(self, params: dict) -> None:
-        from ..yamlio import load_text
+        from formation.yamlio import load_text
 
         try:
             text = yaml.safe_dump(params, sort_keys=False)

@@ -5,21 +5,21 @@ from __future__ import annotations
 import inspect
 from typing import Mapping
 
-from ..interfaces import SettlingMetric
-from ..params import Param
-from .config import DIMS, INTERFACES, OPTIMISERS
-from .report import ConformanceReport
+from formation.interfaces import SettlingMetric
+from formation.params import Param
+from formation.testing.config import DIMS, INTERFACES, OPTIMISERS
+from formation.testing.report import ConformanceReport
 
 
 def _interfaces() -> dict[str, type]:
-    from ..optimiser import Optimiser
+    from formation.optimiser import Optimiser
 
     return {**INTERFACES, OPTIMISERS: Optimiser}
 
 
 def default_registry():
     """The installed plug-ins' registry (what the kits check when given none)."""
-    from ..registry import registry
+    from formation.registry import registry
 
     return registry()
 

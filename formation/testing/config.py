@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from ..interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, Leader, Limits,
+from formation.interfaces import (ControllerTerm, Dynamics, FailureCheck, GainSchedule, Leader, Limits,
                           Metric, Obstacle)
-from ..kernels import (CheckKernels, DynamicsKernels, LeaderKernels, LimitsKernels, MetricKernels,
+from formation.kernels import (CheckKernels, DynamicsKernels, LeaderKernels, LimitsKernels, MetricKernels,
                        ObstacleKernels, ScheduleKernels, TermKernels)
 
 #: interface of each registry group the kit checks as a component (optimisers: see OPTIMISERS)

@@ -9,11 +9,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..interfaces import Obstacle, StepContext
-from ..kernels.shapes import circle_measure
-from ..params import REQUIRED, Param
-from .arrays import copy
-from .config import AGENTS, BATCH, CTX_CACHED, CTX_FIELDS, CTX_LATE, DT, RUN_STEPS
+from formation.interfaces import Obstacle, StepContext
+from formation.kernels.shapes import circle_measure
+from formation.params import REQUIRED, Param
+from formation.testing.arrays import copy
+from formation.testing.config import AGENTS, BATCH, CTX_CACHED, CTX_FIELDS, CTX_LATE, DT, RUN_STEPS
 
 STAGES = ("observe", "control", "schedule")
 

@@ -42,12 +42,12 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..interfaces import SafetyFilter
-from .arrays import copy_tree, freeze_tree
-from .classes import default_registry
-from .config import DT
-from .contexts import clone_ctx, make_context, make_crowded_context, slice_ctx, snapshot_ctx
-from .report import ConformanceReport
+from formation.interfaces import SafetyFilter
+from formation.testing.arrays import copy_tree, freeze_tree
+from formation.testing.classes import default_registry
+from formation.testing.config import DT
+from formation.testing.contexts import clone_ctx, make_context, make_crowded_context, slice_ctx, snapshot_ctx
+from formation.testing.report import ConformanceReport
 
 __all__ = ["FILTERS", "check_filter", "check_filters"]
 
@@ -230,10 +230,10 @@ def _check_kernel(cls, instance, kwargs, ctx, nominal, tune, expected, where, re
         return
     import importlib
 
-    from ..kernels import FilterKernels, Layout, NoKernel, resolve
-    from ..kernels.npmath import nan_min
-    from .kernel_checker import _disagreement
-    from .kernel_inputs import _Own, _reads, _Workspaces
+    from formation.kernels import FilterKernels, Layout, NoKernel, resolve
+    from formation.kernels.npmath import nan_min
+    from formation.testing.kernel_checker import _disagreement
+    from formation.testing.kernel_inputs import _Own, _reads, _Workspaces
 
     batch, agents, dim = ctx.positions.shape
     layout = Layout(agents=agents, dim=dim, obstacles=ctx.obstacle_distance.shape[1], dt=DT)

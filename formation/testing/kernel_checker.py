@@ -21,10 +21,10 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..interfaces import SettlingMetric
-from ..kernels import Layout, NoKernel, Packed, SettlingKernels, resolve
-from .checker import sample_values
-from .config import BATCH, KERNEL_GROUPS, OBSTACLE_COUNTS
+from formation.interfaces import SettlingMetric
+from formation.kernels import Layout, NoKernel, Packed, SettlingKernels, resolve
+from formation.testing.checker import sample_values
+from formation.testing.config import BATCH, KERNEL_GROUPS, OBSTACLE_COUNTS
 
 _AXES = "xyz"
 

@@ -16,12 +16,12 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..interfaces import StatefulTerm
-from ..kernels import Layout
-from .config import AGENTS, BATCH, DT
-from .contexts import make_context, make_crowded_context
-from .kernel_checker import _disagreement
-from .kernel_inputs import _FILTER, _Own, _reads, _sequences, _Workspaces, add_filter_record
+from formation.interfaces import StatefulTerm
+from formation.kernels import Layout
+from formation.testing.config import AGENTS, BATCH, DT
+from formation.testing.contexts import make_context, make_crowded_context
+from formation.testing.kernel_checker import _disagreement
+from formation.testing.kernel_inputs import _FILTER, _Own, _reads, _sequences, _Workspaces, add_filter_record
 
 
 class ContextKernelChecks:

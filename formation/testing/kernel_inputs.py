@@ -19,10 +19,10 @@ import math
 
 import numpy as np
 
-from ..interfaces import StepContext
-from ..kernels import Layout, Packed
-from .config import RUN_STEPS
-from .contexts import make_context, make_crowded_context, make_run
+from formation.interfaces import StepContext
+from formation.kernels import Layout, Packed
+from formation.testing.config import RUN_STEPS
+from formation.testing.contexts import make_context, make_crowded_context, make_run
 
 #: random steps of a sequence of independent contexts (schedules, metrics)
 RANDOM_STEPS = 20
@@ -73,8 +73,8 @@ class _Workspaces:
     """The loop's power and summation workspaces for a layout."""
 
     def __init__(self, layout: Layout):
-        from ..fast.atomics import power_workspace
-        from ..kernels.npmath import power_loop
+        from formation.engine.fast.atomics import power_workspace
+        from formation.kernels.npmath import power_loop
 
         self.power = power_workspace(power_loop(), layout.agents * max(layout.obstacles,
                                                                        layout.agents))

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..kernels import Layout
-from .config import AGENTS, BATCH, DT
-from .contexts import make_context
-from .kernel_inputs import _Own, _row
+from formation.kernels import Layout
+from formation.testing.config import AGENTS, BATCH, DT
+from formation.testing.contexts import make_context
+from formation.testing.kernel_inputs import _Own, _row
 
 #: consecutive steps of a dynamics check
 DYNAMICS_STEPS = 5

@@ -6,7 +6,7 @@ backend, which runs the numpy methods, gives. :func:`check_kernels` holds it
 to that: it imports each kernel, calls it from Python (numba compiles it on
 its own) on random step contexts in 2-D and 3-D, with 0, 1 and 2 obstacles
 and several seeds, exactly as the generated step loop
-(:mod:`formation.fast.generate`) calls it, and compares the results with the
+(:mod:`formation.engine.fast.generate`) calls it, and compares the results with the
 numpy method's on the same context:
 
 ``terms``
@@ -90,16 +90,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
-from ..errors import PluginError
-from .classes import configurations, default_registry, dims_of, resolve_group
-from .config import KERNEL_GROUPS
-from .kernel_checker import KernelCheckBase
-from .kernel_context_groups import ContextKernelChecks
+from formation.errors import PluginError
+from formation.testing.classes import configurations, default_registry, dims_of, resolve_group
+from formation.testing.config import KERNEL_GROUPS
+from formation.testing.kernel_checker import KernelCheckBase
+from formation.testing.kernel_context_groups import ContextKernelChecks
 # what a kernel reads, as the loop computes it, importable from here as before the split
-from .kernel_inputs import (RANDOM_STEPS, add_filter_record, closest_pair_distance,  # noqa: F401
+from formation.testing.kernel_inputs import (RANDOM_STEPS, add_filter_record, closest_pair_distance,  # noqa: F401
                             min_clearance)
-from .kernel_motion import DYNAMICS_STEPS, POINTS, MotionKernelChecks  # noqa: F401
-from .report import ConformanceReport
+from formation.testing.kernel_motion import DYNAMICS_STEPS, POINTS, MotionKernelChecks  # noqa: F401
+from formation.testing.report import ConformanceReport
 
 __all__ = ["check_kernels", "check_plugin_kernels", "check_registered_kernels",
            "registered_kernel_plugins", "KernelReport", "KERNEL_SEEDS", "THIRD_PARTY_RTOL",
@@ -215,7 +215,7 @@ def check_plugin_kernels(cls: type, group: str | None = None,
 
 def registered_kernel_plugins(group: str | None = None, registry=None) -> list[tuple[str, str]]:
     """(group, name) of every registered plug-in of a kernel-checked group that declares kernels."""
-    from .suite import registered_plugins
+    from formation.testing.suite import registered_plugins
 
     registry = registry or default_registry()
     groups = [group] if group is not None else list(KERNEL_GROUPS)

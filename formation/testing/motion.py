@@ -6,8 +6,8 @@ import math
 
 import numpy as np
 
-from .arrays import slice_tree
-from .config import AGENTS, BATCH, DT
+from formation.testing.arrays import slice_tree
+from formation.testing.config import AGENTS, BATCH, DT
 
 STATE = ("positions", "velocities", "acceleration")
 

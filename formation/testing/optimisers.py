@@ -25,8 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..problem import Evaluation, Problem
-from .checker import Checker
+from formation.studies.problem import Evaluation, Problem
+from formation.testing.checker import Checker
 
 BUDGET = 24
 """Evaluations per run of the check."""
@@ -144,7 +144,7 @@ class SyntheticProblem(CheckedProblem):
 
 def synthetic_problem(budget: int, constrained: bool = False) -> SyntheticProblem:
     """The synthetic problem with ``budget`` evaluations, in penalty or constraint mode."""
-    from ..scenario import scenario_from_text
+    from formation.scenario.loading import scenario_from_text
 
     text = SYNTHETIC + ("objective: {failure: constraint}\n" if constrained else "")
     return SyntheticProblem(scenario_from_text(text, "<conformance optimiser problem>"), budget=budget)
@@ -152,7 +152,7 @@ def synthetic_problem(budget: int, constrained: bool = False) -> SyntheticProble
 
 def real_problem(scenario, budget: int) -> CheckedProblem:
     """A checked problem of a real scenario (a path, bundled name or Scenario)."""
-    from ..scenario import Scenario, load_scenario
+    from formation.scenario.loading import Scenario, load_scenario
 
     if not isinstance(scenario, Scenario):
         scenario = load_scenario(scenario)
@@ -193,7 +193,7 @@ class OptimiserChecks(Checker):
 
     def search_alone(self, problem: CheckedProblem):
         """``search`` called directly on the problem, as one start of the driver sees it."""
-        from ..optimiser import BudgetExhausted
+        from formation.optimiser import BudgetExhausted
 
         optimiser = self.cls(**self.kwargs)
         rng = np.random.default_rng(self.seed)
@@ -208,7 +208,7 @@ class OptimiserChecks(Checker):
 
     def optimise(self, problem: CheckedProblem):
         """One run through the driver (:func:`formation.optimiser.optimise`), then its rules."""
-        from ..optimiser import optimise
+        from formation.optimiser import optimise
 
         optimiser = self.cls(**self.kwargs)
         try:

@@ -11,11 +11,11 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..interfaces import SettlingMetric
-from .arrays import copy_tree, freeze_tree, pairs, slice_tree
-from .config import AGENTS, BATCH, DT
-from .contexts import clone_ctx, make_context, make_run, slice_ctx, snapshot_ctx
-from .stateless import NEVER_WRITE
+from formation.interfaces import SettlingMetric
+from formation.testing.arrays import copy_tree, freeze_tree, pairs, slice_tree
+from formation.testing.config import AGENTS, BATCH, DT
+from formation.testing.contexts import clone_ctx, make_context, make_run, slice_ctx, snapshot_ctx
+from formation.testing.stateless import NEVER_WRITE
 
 KEEP = np.arange(BATCH) != 0
 """Candidates kept when the run is compacted half-way (candidate 0 removed)."""

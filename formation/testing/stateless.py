@@ -12,10 +12,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..interfaces import StatefulTerm
-from .arrays import copy_tree, freeze_tree, frozen, pairs, slice_tree, walk_pairs
-from .config import AGENTS, BATCH, CTX_CACHED
-from .contexts import clone_ctx, make_context, slice_ctx, snapshot_ctx
+from formation.interfaces import StatefulTerm
+from formation.testing.arrays import copy_tree, freeze_tree, frozen, pairs, slice_tree, walk_pairs
+from formation.testing.config import AGENTS, BATCH, CTX_CACHED
+from formation.testing.contexts import clone_ctx, make_context, slice_ctx, snapshot_ctx
 
 NEVER_WRITE = "a component must never write into the arrays it is given"
 

@@ -6,15 +6,15 @@ from typing import Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..errors import PluginError
-from .checker import Checker
-from .classes import check_class, configurations, default_registry, dims_of, resolve_group
-from .config import OPTIMISERS
-from .motion import MotionChecks
-from .optimisers import BUDGET, OptimiserChecks
-from .report import ConformanceReport
-from .stateful import StatefulChecks
-from .stateless import StatelessChecks
+from formation.errors import PluginError
+from formation.testing.checker import Checker
+from formation.testing.classes import check_class, configurations, default_registry, dims_of, resolve_group
+from formation.testing.config import OPTIMISERS
+from formation.testing.motion import MotionChecks
+from formation.testing.optimisers import BUDGET, OptimiserChecks
+from formation.testing.report import ConformanceReport
+from formation.testing.stateful import StatefulChecks
+from formation.testing.stateless import StatelessChecks
 
 
 class ComponentChecker(StatelessChecks, MotionChecks, StatefulChecks, Checker):
@@ -109,7 +109,7 @@ def registered_plugins(group: str | None = None, registry=None,
     if group is not None:
         groups = [group]
     else:
-        from ..registry import GROUPS
+        from formation.registry import GROUPS
 
         groups = [g for g in GROUPS if g not in set(exclude)]
     return [(g, name) for g in groups for name in registry.names(g)]

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import formation
-import formation.fast
+import formation.engine.fast
 import formation.testing
 from formation.kernels import Layout, NoKernel, Packed, TermKernels, resolve
 from formation_match_copy import MatchCopy
@@ -71,7 +71,7 @@ def test_installed_and_conforms_through_its_entry_point():
 
 def test_the_compiled_backend_supports_it(copied):
     assert type(copied.model.terms["leader_velocity"]) is MatchCopy
-    assert formation.fast.supports(copied.model), formation.fast.unsupported(copied.model)
+    assert formation.engine.fast.supports(copied.model), formation.engine.fast.unsupported(copied.model)
     layout = Layout(agents=4, dim=2, obstacles=1, dt=0.1)
     spec, packed = resolve(MatchCopy(), TermKernels, layout)
     assert spec.paths() == {"accelerate": "formation_match_copy.kernels:velocity_match"}
@@ -140,7 +140,7 @@ def test_a_subclass_overriding_acceleration_loses_the_kernel(copied):
     with pytest.raises(NoKernel, match="overrides acceleration"):
         resolve(Doubled(), TermKernels, Layout(agents=4, dim=2, obstacles=1, dt=0.1))
     doubled = with_term(copied, Doubled())
-    reasons = formation.fast.unsupported(doubled.model)
+    reasons = formation.engine.fast.unsupported(doubled.model)
     assert len(reasons) == 1 and "terms.leader_velocity" in reasons[0], reasons
     with pytest.raises(ValueError, match="overrides acceleration"):
         formation.simulate(doubled, backend="compiled")
@@ -153,4 +153,4 @@ def test_a_subclass_overriding_acceleration_loses_the_kernel(copied):
 
 
 def test_a_subclass_that_changes_no_mirrored_method_keeps_the_kernel(copied):
-    assert formation.fast.supports(with_term(copied, Renamed()).model)
+    assert formation.engine.fast.supports(with_term(copied, Renamed()).model)

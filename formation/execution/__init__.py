@@ -1,0 +1,7 @@
+"""Where a batch of simulations runs: in process, a process pool, or Dask.
+
+Modules
+-------
+``executors``  ``Job`` (a scenario as plain data, design rows, a backend name), the
+               executors that split it into chunks and keep the order, ``make_executor``
+"""

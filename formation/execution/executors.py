@@ -1,0 +1,304 @@
+"""Execution backends: where a batch of simulations runs.
+
+Every simulation the toolkit makes goes through one small protocol: a
+:class:`Job` is a scenario (as plain data), design vectors ``(R, n)`` and,
+optionally, one initial state per row; :meth:`Executor.run` returns one
+:class:`~formation.engine.numpy_engine.Outcome` per job. An executor splits a job's rows
+into chunks big enough to amortise transport and runs them
+
+``InProcess``
+    in this process, on the engine's threads (the default);
+``ProcessPool``
+    in ``workers`` local processes (``--workers N``);
+``DaskExecutor``
+    on a Dask cluster: ``local:N`` starts a ``distributed.LocalCluster`` of N
+    worker processes, ``tcp://HOST:PORT`` joins a running scheduler
+    (``pip install "formation-toolkit[dask]"``).
+
+A worker rebuilds the scenario from its plain tree once (cached by digest)
+and loads the compiled kernels once, when it starts. Each candidate is
+simulated on its own from its first step to its own stop, so a result never
+depends on which chunk, worker or thread ran it: every executor gives the
+same numbers bit for bit.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from formation.engine.numpy_engine import Outcome
+from formation.errors import FormationError
+
+DASK_HINT = 'the Dask backend needs dask.distributed: pip install "formation-toolkit[dask]"'
+
+
+class ExecutorError(FormationError, ValueError):
+    """An executor cannot be set up (a bad --workers or --scheduler, Dask missing)."""
+
+
+@dataclass
+class Job:
+    """Rows to simulate on one scenario.
+
+    Attributes
+    ----------
+    tree : dict
+        The scenario as plain data, without its ``uncertainty`` section.
+    source : str
+        Where it came from (messages only).
+    design : ndarray, shape (R, n)
+        Raw design vectors.
+    initial_positions, initial_velocities : ndarray, shape (R, A, D), or None
+        One initial state per row; ``None``: the scenario's own.
+    settling_cap : float or None
+        Stop a row once its settling time reaches this (s).
+    scenario : Scenario or None
+        The built scenario, when the caller has it (never sent to a worker).
+    backend : str or None
+        ``numpy``, ``compiled`` or ``auto`` (:func:`formation.engine.backends.choose`;
+        ``None``: the environment's choice).
+    """
+
+    tree: dict
+    source: str
+    design: np.ndarray
+    initial_positions: np.ndarray | None = None
+    initial_velocities: np.ndarray | None = None
+    settling_cap: float | None = None
+    scenario: Any = None
+    backend: str | None = None
+
+    def __len__(self) -> int:
+        return len(self.design)
+
+    @property
+    def digest(self) -> str:
+        text = json.dumps([self.tree, self.source], sort_keys=True, default=repr)
+        return hashlib.sha256(text.encode("utf-8")).hexdigest()
+
+    def rows(self, start: int, stop: int) -> "Job":
+        def part(array):
+            return None if array is None else array[start:stop]
+        return dataclasses.replace(self, design=self.design[start:stop],
+                                   initial_positions=part(self.initial_positions),
+                                   initial_velocities=part(self.initial_velocities))
+
+    def __getstate__(self):
+        state = dict(self.__dict__)
+        state["scenario"] = None       # workers rebuild it from the tree
+        return state
+
+
+def job_for(scenario, design: np.ndarray, positions=None, velocities=None,
+            backend: str | None = None) -> Job:
+    """A job simulating ``design`` ``(R, n)`` on ``scenario`` (initial states optional)."""
+    tree = {k: v for k, v in scenario.tree.items() if k != "uncertainty"}
+    return Job(tree, scenario.source, np.asarray(design, dtype=np.float64), positions, velocities,
+               scenario.model.settling_cap, scenario, backend)
+
+
+_SCENARIOS: dict[str, Any] = {}
+"""A worker's scenarios, built once per digest."""
+
+
+def run_job(job: Job, threads: int | None = None) -> Outcome:
+    """Simulate every row of ``job`` on its backend (the function a worker runs)."""
+    from formation.engine.backends import choose
+
+    scenario = job.scenario
+    if scenario is None:
+        digest = job.digest
+        scenario = _SCENARIOS.get(digest)
+        if scenario is None:
+            from formation.scenario.loading import build
+
+            scenario = _SCENARIOS[digest] = build(job.tree, job.source)
+    model = scenario.model
+    changes = {"settling_cap": job.settling_cap}
+    if job.initial_positions is not None:
+        changes.update(initial_positions=job.initial_positions,
+                       initial_velocities=job.initial_velocities)
+    model = dataclasses.replace(model, **changes)
+    params = scenario.candidate_params(scenario.design.as_batch(job.design))
+    return choose(model, job.backend, threads).run(model, params)
+
+
+def run_job_serial(job: Job) -> Outcome:
+    """:func:`run_job` on one thread (a worker process must not oversubscribe its core)."""
+    return run_job(job, threads=1)
+
+
+def warm_worker() -> float:
+    """Load the compiled kernels into a worker once; returns the seconds it took."""
+    from formation.engine import fast
+
+    return fast.warmup() if fast.available() else 0.0
+
+
+def _started(index: int) -> int:
+    return index
+
+
+def concat_outcomes(parts: list[Outcome]) -> Outcome:
+    """One outcome of the rows of ``parts``, in order."""
+    if len(parts) == 1:
+        return parts[0]
+    names = list(parts[0].metrics)
+    return Outcome(metrics={n: np.concatenate([p.metrics[n] for p in parts]) for n in names},
+                   settled=np.concatenate([p.settled for p in parts]),
+                   failure=[f for p in parts for f in p.failure],
+                   steps=np.concatenate([p.steps for p in parts]),
+                   partial=np.concatenate([p.partial for p in parts]), traces=None)
+
+
+class Executor:
+    """Runs jobs; subclasses implement :meth:`_map` over chunks.
+
+    Attributes
+    ----------
+    workers : int
+        Processes (or threads, in process) that share the work.
+    name : str
+        What the CLI reports (``in-process``, ``process-pool:2``, ``dask:tcp://...``).
+    """
+
+    workers: int = 1
+    name: str = "executor"
+    chunks_per_worker = 4
+    min_chunk = 16
+
+    def run(self, jobs: list[Job]) -> list[Outcome]:
+        """One outcome per job, rows in order."""
+        chunks, owners = [], []
+        total = sum(len(job) for job in jobs)
+        size = max(self.min_chunk, math.ceil(total / (self.workers * self.chunks_per_worker)))
+        for j, job in enumerate(jobs):
+            for start in range(0, len(job), size):
+                chunks.append(job.rows(start, start + size))
+                owners.append(j)
+        results = self._map(chunks) if chunks else []
+        out = []
+        for j in range(len(jobs)):
+            parts = [r for r, owner in zip(results, owners) if owner == j]
+            out.append(concat_outcomes(parts))
+        return out
+
+    def _map(self, chunks: list[Job]) -> list[Outcome]:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        """Release workers (nothing to do in process)."""
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+class InProcess(Executor):
+    """This process, the compiled path on ``threads`` threads (default: all)."""
+
+    name = "in-process"
+    min_chunk = 1 << 62     # one engine call per job: the engine spreads it over its threads
+
+    def __init__(self, threads: int | None = None):
+        self.threads = threads
+
+    def _map(self, chunks):
+        return [run_job(chunk, self.threads) for chunk in chunks]
+
+
+class ProcessPool(Executor):
+    """``workers`` local processes, one compiled thread each."""
+
+    def __init__(self, workers: int):
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        if workers < 1:
+            raise ExecutorError(f"--workers: expected an integer >= 1, got {workers}")
+        self.workers = workers
+        self.name = f"process-pool:{workers}"
+        # spawn: a forked child would inherit numba's thread pool in an undefined state
+        self._pool = ProcessPoolExecutor(max_workers=workers, initializer=warm_worker,
+                                         mp_context=multiprocessing.get_context("spawn"))
+        # start every worker now (each loads the kernels once), not on the first batch
+        list(self._pool.map(_started, range(workers)))
+
+    def _map(self, chunks):
+        return list(self._pool.map(run_job_serial, chunks))
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor(Executor):
+    """A Dask cluster: ``local:N`` (a LocalCluster of N processes) or a scheduler address."""
+
+    def __init__(self, scheduler: str, timeout: float = 30.0):
+        try:
+            from distributed import Client, LocalCluster
+        except ImportError:
+            raise ExecutorError(DASK_HINT) from None
+        self._cluster = None
+        if scheduler.startswith("local:"):
+            count = _count(scheduler[len("local:"):], "--scheduler local:N")
+            self._cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
+                                         host="127.0.0.1", dashboard_address=None,
+                                         silence_logs=40)
+            self._client = Client(self._cluster)
+        elif scheduler.startswith(("tcp://", "tls://", "inproc://")):
+            try:
+                self._client = Client(scheduler, timeout=timeout)
+            except (OSError, TimeoutError) as exc:
+                raise ExecutorError(f"--scheduler: cannot reach {scheduler} ({exc})") from None
+        else:
+            raise ExecutorError(f"--scheduler: expected local:N or tcp://HOST:PORT, got "
+                                f"{scheduler!r}")
+        self._client.run(warm_worker)
+        self.workers = max(1, sum(self._client.nthreads().values()))
+        self.name = f"dask:{scheduler}"
+
+    def _map(self, chunks):
+        futures = self._client.map(run_job_serial, chunks, pure=False)
+        return self._client.gather(futures)
+
+    def close(self) -> None:
+        self._client.close()
+        if self._cluster is not None:
+            self._cluster.close()
+
+
+def _count(text: str, option: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise ExecutorError(f"{option}: expected an integer >= 1, got {text!r}")
+    return value
+
+
+def make_executor(workers: int | None = None, scheduler: str | None = None) -> Executor:
+    """The executor for ``--workers`` / ``--scheduler`` (neither: in process).
+
+    Raises
+    ------
+    ExecutorError
+    """
+    if workers is not None and scheduler is not None:
+        raise ExecutorError("--workers and --scheduler: expected one of them, not both")
+    if scheduler is not None:
+        return DaskExecutor(scheduler)
+    if workers is not None:
+        return ProcessPool(int(workers))
+    return InProcess()
+
