@@ -67,7 +67,10 @@ Per group:
     no memory with its inputs, candidate by candidate as batched (``params``
     differ per candidate); with the instance's own parameters, rest with zero
     input stays at rest and zero input keeps velocity (unless the instance
-    sets ``conformance_dissipative = True``, e.g. drag).
+    sets ``conformance_dissipative = True``, e.g. drag); a model that cannot
+    keep every velocity (a fixed wing's speed band) defines
+    ``conformance_velocities(velocities)``, the velocities it keeps, and is
+    checked coasting from those (and at rest only if it keeps rest).
 ``leaders`` (:class:`~formation.interfaces.Leader`)
     ``state(t, batch)`` gives (batch, D) position and velocity, D in {2, 3},
     every row equal (a function of time only), earlier results unchanged by

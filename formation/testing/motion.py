@@ -37,13 +37,21 @@ class MotionChecks:
                                     f"{label}; it must return new arrays")
 
     def _rest_and_coast(self, r, v, u):
-        """With the instance's own parameters (``conformance_dissipative`` describes them)."""
+        """With the instance's own parameters (``conformance_dissipative`` describes them).
+
+        A model that cannot keep every velocity (a fixed wing: a speed band, no rest)
+        defines ``conformance_velocities(velocities)``, the velocities it keeps under zero
+        input; rest is then checked only if it keeps rest, and coasting from those."""
         zero = np.zeros_like(u)
         own = self.instance.tunable_values({}, BATCH)
-        rest_r, rest_v = self.call("step", r, np.zeros_like(v), zero, DT, own)
-        if not (np.array_equal(rest_r, r) and np.array_equal(rest_v, np.zeros_like(v))):
-            raise self.fail(f"{self.name}.step moved an agent at rest with zero input; rest must be "
-                            "an equilibrium")
+        kept = getattr(self.instance, "conformance_velocities", None)
+        if kept is not None:
+            v = np.asarray(kept(v), dtype=np.float64)
+        if kept is None or np.array_equal(kept(np.zeros_like(v)), np.zeros_like(v)):
+            rest_r, rest_v = self.call("step", r, np.zeros_like(v), zero, DT, own)
+            if not (np.array_equal(rest_r, r) and np.array_equal(rest_v, np.zeros_like(v))):
+                raise self.fail(f"{self.name}.step moved an agent at rest with zero input; rest "
+                                "must be an equilibrium")
         if getattr(self.instance, "conformance_dissipative", False):
             return
         _, coast_v = self.call("step", r, v, zero, DT, own)
