@@ -1,4 +1,4 @@
-"""Agent motion models."""
+"""Agent motion models: the point mass, and the point mass behind a first-order actuator lag."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from formation.interfaces import Dynamics, column
+from formation.interfaces import Dynamics, StatefulDynamics, column
 from formation.kernels import DynamicsKernels, NoKernel, Packed
 from formation.params import Param
 
@@ -123,5 +123,93 @@ def hold_coefficients(drag: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarr
         decay = math.exp(-c * dt)
         phi1 = (1.0 - decay) / c
         table[k] = (decay, phi1, (dt - phi1) / c)
+    rows = table[inverse.reshape(-1)]
+    return rows[:, 0], rows[:, 1], rows[:, 2]
+
+
+class FirstOrderLag(StatefulDynamics):
+    """Point mass whose achieved acceleration lags the command: ``r' = v``, ``v' = a``,
+    ``a' = (u - a) / tau`` per axis (a motor or attitude loop's first-order response).
+
+    The achieved acceleration ``a`` is the internal state (``K = D`` per agent), zero at the
+    start. The update is exact for a command held over the step: with ``e = exp(-dt / tau)``
+    and ``delta = a - u``,
+    ``a+ = u + delta e``, ``v+ = v + u dt + delta tau (1 - e)``,
+    ``r+ = r + v dt + u dt^2 / 2 + delta tau (dt - tau (1 - e))``.
+    ``tau = 0`` is the drag-free double integrator, bit for bit.
+
+    Parameters
+    ----------
+    tau : float, s
+        Time constant of the lag (63 % of a step in ``tau``). Tunable: a robust study may
+        draw it (``uncertainty: dynamics.tau``), a design may set it.
+    """
+
+    params = (
+        Param("tau", "s", "time constant of the actuator lag (0: none)", 0.1, lower=0.0,
+              role="tunable"),
+    )
+    conformance_params: ClassVar = [{}, {"tau": 0.0}, {"tau": 0.45}]
+
+    kernels = DynamicsKernels(step="formation.plugins.dynamics_kernels:first_order_lag",
+                              start="formation.plugins.dynamics_kernels:lag_coefficients")
+
+    def internal_size(self, dim):
+        return dim
+
+    def kernel_pack(self, layout):
+        """(dt, dt^2/2); ``state``: the achieved accelerations (A * D), then the candidate's
+        (e, tau (1 - e), tau (dt - tau (1 - e))), written by the ``start`` kernel."""
+        dt = float(layout.dt)
+        return Packed([dt, dt * dt / 2.0], state=layout.agents * layout.dim + 3)
+
+    @property
+    def conformance_dissipative(self) -> bool:
+        """With a lag, zero command does not keep the velocity (the lag's state unwinds)."""
+        return self.tau > 0.0
+
+    def step(self, positions, velocities, acceleration, dt, params, internal):
+        decay, lag_v, lag_r = (column(c) for c in lag_coefficients(params["tau"], dt))
+        delta = internal - acceleration
+        return (positions + velocities * dt + acceleration * (dt * dt / 2.0) + delta * lag_r,
+                velocities + acceleration * dt + delta * lag_v,
+                acceleration + delta * decay)
+
+    def derivative(self, positions, velocities, acceleration, params, internal):
+        """``(v, a, (u - a) / tau)``; with ``tau = 0`` the lag is gone: ``(v, u, 0)``."""
+        tau = column(np.asarray(params["tau"], dtype=np.float64))
+        lagged = tau > 0.0
+        rate = np.where(lagged, (acceleration - internal) / np.where(lagged, tau, 1.0), 0.0)
+        return velocities, np.where(lagged, internal, acceleration), rate
+
+    def steady_internal(self, velocities, acceleration, params):
+        """At rest under a held command the lag has caught up: ``a = u``."""
+        return np.array(acceleration, dtype=np.float64)
+
+
+def lag_coefficients(tau: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every candidate's ``(e, tau (1 - e), tau (dt - tau (1 - e)))``, ``e = exp(-dt / tau)``.
+
+    Each distinct ``tau`` is computed once with :func:`math.exp`, as the ``start`` kernel does;
+    ``tau = 0`` gives ``(0, 0, 0)``: the double integrator.
+
+    Parameters
+    ----------
+    tau : ndarray, shape (B,)
+        s.
+    dt : float
+        s.
+
+    Returns
+    -------
+    decay, lag_v, lag_r : ndarray, shape (B,) each
+    """
+    values, inverse = np.unique(np.asarray(tau, dtype=np.float64), return_inverse=True)
+    table = np.zeros((len(values), 3))
+    for k, t in enumerate(values.tolist()):
+        if t > 0.0:
+            decay = math.exp(-dt / t)
+            lag_v = t * (1.0 - decay)
+            table[k] = (decay, lag_v, t * (dt - lag_v))
     rows = table[inverse.reshape(-1)]
     return rows[:, 0], rows[:, 1], rows[:, 2]

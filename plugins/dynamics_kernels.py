@@ -1,5 +1,6 @@
 """Kernels of :class:`formation.plugins.dynamics.DoubleIntegrator` (zero-order hold, with or
-without drag, or RK4), on the contract of :mod:`formation.kernels`.
+without drag, or RK4) and :class:`~formation.plugins.dynamics.FirstOrderLag`, on the contract
+of :mod:`formation.kernels`.
 
 ``data``: the integrator (0 zoh, 2 rk4), then dt, RK4's dt/2 and dt/6, and dt^2/2,
 computed by :meth:`DoubleIntegrator.kernel_pack` exactly as its numpy method
@@ -62,3 +63,38 @@ def double_integrator(data, tune, state, dt, r, v, a, r_next, v_next):
                 sixth = data[SIXTH_DT]
                 r_next[i, d] = ri + sixth * (k1r + 2.0 * k2r + 2.0 * k3r + k4r)
                 v_next[i, d] = vi + sixth * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+
+
+LAG_DT, LAG_DT2_HALF = range(2)
+
+
+@kernel
+def lag_coefficients(data, tune, state):
+    """Once per candidate, after the A * D achieved accelerations: ``e = exp(-dt / tau)``,
+    ``tau (1 - e)``, ``tau (dt - tau (1 - e))`` of its ``tau = tune[0]`` (zero if ``tau = 0``)."""
+    tau = tune[0]
+    base = state.shape[0] - 3
+    if tau > 0.0:
+        dt = data[LAG_DT]
+        decay = math.exp(-dt / tau)
+        lag_v = tau * (1.0 - decay)
+        state[base] = decay
+        state[base + 1] = lag_v
+        state[base + 2] = tau * (dt - lag_v)
+
+
+@kernel
+def first_order_lag(data, tune, state, dt, r, v, a, r_next, v_next):
+    """Every agent's next position, velocity and achieved acceleration (``state[i * D + d]``)
+    with the command ``a`` held over ``dt``, as :meth:`FirstOrderLag.step`."""
+    n_agents, dim = r.shape
+    base = state.shape[0] - 3
+    decay, lag_v, lag_r = state[base], state[base + 1], state[base + 2]
+    for i in range(n_agents):
+        for d in range(dim):
+            k = i * dim + d
+            u = a[i, d]
+            delta = state[k] - u
+            r_next[i, d] = r[i, d] + v[i, d] * dt + u * data[LAG_DT2_HALF] + delta * lag_r
+            v_next[i, d] = v[i, d] + u * dt + delta * lag_v
+            state[k] = u + delta * decay

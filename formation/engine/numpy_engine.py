@@ -36,7 +36,7 @@ import numpy as np
 from formation.engine.data import (MAX_TRACE_BYTES, ORDERS, CandidateParams, Model,  # noqa: F401
                           Outcome, Trace, check_trace_size)
 from formation.errors import FormationError, PluginFailure
-from formation.interfaces import StatefulTerm, StepContext
+from formation.interfaces import StatefulDynamics, StatefulTerm, StepContext
 
 
 def _broadcast_initial(values: np.ndarray, batch: int) -> np.ndarray:
@@ -59,6 +59,11 @@ class _Run:
         self.velocities = _broadcast_initial(model.initial_velocities, batch)
         self.acceleration = np.zeros_like(self.positions)
         self.saturated = np.zeros(self.positions.shape[:2], dtype=bool)
+        self.internal = None
+        if isinstance(model.dynamics, StatefulDynamics):
+            blame("dynamics", "dynamics", model.dynamics)
+            _, agents, dim = self.positions.shape
+            self.internal = np.zeros((batch, agents, int(model.dynamics.internal_size(dim))))
         blame("controller.schedule", "schedules", model.schedule)
         self.schedule_state = model.schedule.init_state(batch)
         if model.filter is not None:
@@ -176,8 +181,15 @@ class _Run:
     def propagate(self, positions, velocities, acceleration):
         model = self.model
         self.blame("dynamics", "dynamics", model.dynamics)
-        positions, velocities = model.dynamics.step(positions, velocities, acceleration, model.dt,
-                                                    self.own_params("dynamics", model.dynamics))
+        params = self.own_params("dynamics", model.dynamics)
+        if self.internal is None:
+            positions, velocities = model.dynamics.step(positions, velocities, acceleration,
+                                                        model.dt, params)
+        else:
+            positions, velocities, internal = model.dynamics.step(
+                positions, velocities, acceleration, model.dt, params, self.internal)
+            _check_shape(internal, self.internal.shape, "internal")
+            self.internal = internal
         _check_shape(positions, acceleration.shape, "positions")
         _check_shape(velocities, acceleration.shape, "velocities")
         self.blame("limits", "limits", model.limits)
@@ -239,6 +251,8 @@ class _Run:
         self.velocities = self.velocities[keep]
         self.acceleration = self.acceleration[keep]
         self.saturated = self.saturated[keep]
+        if self.internal is not None:
+            self.internal = self.internal[keep]
         self.params = self.params.subset(keep)
         self.schedule_state = {k: v[keep] for k, v in self.schedule_state.items()}
         self.term_states = {term_id: {k: v[keep] for k, v in state.items()}

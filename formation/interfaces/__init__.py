@@ -32,10 +32,10 @@ from __future__ import annotations
 from formation.interfaces.component import Component, Params
 from formation.interfaces.context import StepContext, column
 from formation.interfaces.control import ControllerTerm, GainSchedule, Limits, SafetyFilter, StatefulTerm
-from formation.interfaces.motion import Dynamics, Leader, Obstacle
+from formation.interfaces.motion import Dynamics, Leader, Obstacle, StatefulDynamics
 from formation.interfaces.observing import FailureCheck, Metric, SettlingMetric
 
-__all__ = ["Component", "Params", "StepContext", "column", "Dynamics", "Leader", "Obstacle",
+__all__ = ["Component", "Params", "StepContext", "column", "Dynamics", "StatefulDynamics", "Leader", "Obstacle",
            "ControllerTerm", "StatefulTerm", "GainSchedule", "Limits", "SafetyFilter",
            "FailureCheck", "Metric", "SettlingMetric"]
 

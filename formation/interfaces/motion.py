@@ -90,6 +90,68 @@ class Dynamics(Component, ABC):
         return None
 
 
+class StatefulDynamics(Dynamics):
+    """A motion model with internal state per agent: an actuator that lags the command, an
+    attitude loop, a motor.
+
+    A subclass sets nothing new and implements :meth:`internal_size`, :meth:`step` (with the
+    internal state), :meth:`derivative` (with it) and :meth:`steady_internal`. The engine
+    keeps the internal state from step to step, zero at the start, and compacts it with the
+    batch; the point-mass contract's ``step(r, v, u, dt, params)`` is replaced by the one
+    below. The compiled loop keeps it in the dynamics' ``Packed.state``: the first ``A * K``
+    floats, agent-major (``state[i * K + k]``), then whatever the kernels keep of their own.
+
+    The command the controller computes (``StepContext.acceleration``) is what the vehicle is
+    asked for; what it achieves is in the internal state and shows in the next velocities.
+    """
+
+    @abstractmethod
+    def internal_size(self, dim: int) -> int:
+        """``K``: internal floats per agent in ``dim`` (2 or 3) dimensions."""
+
+    @abstractmethod
+    def step(self, positions: np.ndarray, velocities: np.ndarray, acceleration: np.ndarray,
+             dt: float, params: Params,
+             internal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Advance by ``dt`` with the command ``acceleration`` held constant.
+
+        Parameters
+        ----------
+        positions, velocities, acceleration : ndarray, shape (B, A, D)
+        dt : float
+            Step in s.
+        params : mapping of str to ndarray (B,)
+            Every tunable parameter, per candidate.
+        internal : ndarray, shape (B, A, K)
+            The internal state at the start of the step (zero at the run's start).
+
+        Returns
+        -------
+        positions, velocities : ndarray, shape (B, A, D)
+        internal : ndarray, shape (B, A, K)
+            New arrays; the inputs are left untouched.
+        """
+
+    def derivative(self, positions: np.ndarray, velocities: np.ndarray,
+                   acceleration: np.ndarray, params: Params,
+                   internal: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Continuous-time right-hand side with the internal state: ``(dr/dt, dv/dt, dinternal/dt)``,
+        shapes (B, A, D), (B, A, D), (B, A, K). The default raises ``NotImplementedError``."""
+        raise NotImplementedError(f"dynamics {self.display_name()} defines no derivative(): the "
+                                  f"stability analysis needs its continuous-time model")
+
+    def derivative_jacobian(self, positions, velocities, acceleration, params, internal=None):
+        """Not used for stateful dynamics: the analysis differentiates :meth:`derivative`."""
+        return None
+
+    def steady_internal(self, velocities: np.ndarray, acceleration: np.ndarray,
+                        params: Params) -> np.ndarray:
+        """The internal state at rest under a held command, (B, A, K) (the analysis linearises
+        round it). The default raises ``NotImplementedError``."""
+        raise NotImplementedError(f"dynamics {self.display_name()} defines no steady_internal(): "
+                                  f"the stability analysis needs its rest state")
+
+
 class Leader(Component, ABC):
     """The virtual leader's trajectory, a function of time only."""
 

@@ -2,7 +2,8 @@
 obstacles, leaders.
 
 ``dynamics``: ``start`` (if any), then ``step`` over :data:`DYNAMICS_STEPS`
-consecutive steps, each from the numpy method's state. ``limits``: ``limit``
+consecutive steps, each from the numpy method's state (a stateful model's internal state
+carried by both, and compared: the kernel's first ``A * K`` state floats). ``limits``: ``limit``
 per agent (command and saturation) and ``limit_speed``, on commands and
 velocities scaled so that some are clipped. ``obstacles``: ``measure`` on
 :data:`POINTS` random points per candidate at a random time, ``radius``, and
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from formation.interfaces import StatefulDynamics
 from formation.kernels import Layout
 from formation.testing.config import AGENTS, BATCH, DT
 from formation.testing.contexts import make_context
@@ -52,9 +54,15 @@ class MotionKernelChecks:
                 if "start" in self.functions:
                     self.call("start", packed.data, self.tune(tunes, b), owns[b].state,
                               writes=owns[b].arrays)
+            stateful = isinstance(self.component, StatefulDynamics)
+            size = self.component.internal_size(dim) if stateful else 0
+            internal = np.zeros((BATCH, AGENTS, size))
             for k in range(DYNAMICS_STEPS):
                 a = rng.normal(0.0, 1.5, r.shape)
-                r_np, v_np = self.component.step(r, v, a, DT, tunes)
+                if stateful:
+                    r_np, v_np, internal = self.component.step(r, v, a, DT, tunes, internal)
+                else:
+                    r_np, v_np = self.component.step(r, v, a, DT, tunes)
                 r_k, v_k = np.full_like(r, np.nan), np.full_like(v, np.nan)
                 for b in range(BATCH):
                     rn, vn = np.full(r.shape[1:], np.nan), np.full(r.shape[1:], np.nan)
@@ -67,6 +75,11 @@ class MotionKernelChecks:
                              detail)
                 self.compare("step", v_k, v_np, "step()", ("candidate", "agent", "axis"),
                              detail.replace("positions", "velocities"))
+                if stateful:  # the first A * K state floats are the internal state, agent-major
+                    kept = np.array([owns[b].state[:AGENTS * size] for b in range(BATCH)])
+                    self.compare("step", kept.reshape(internal.shape), internal, "step()",
+                                 ("candidate", "agent", "component"),
+                                 detail.replace("positions", "internal state"))
                 r, v = np.array(r_np), np.array(v_np)
 
     # -- limits --------------------------------------------------------------------------

@@ -7,6 +7,7 @@ import math
 import numpy as np
 
 from formation.testing.arrays import slice_tree
+from formation.interfaces import StatefulDynamics
 from formation.testing.config import AGENTS, BATCH, DT
 
 STATE = ("positions", "velocities", "acceleration")
@@ -23,10 +24,43 @@ class MotionChecks:
         v = rng.normal(0.0, 5.0, (BATCH, AGENTS, dim))
         u = rng.normal(0.0, 1.5, (BATCH, AGENTS, dim))
         params = self.param_arrays()
+        if isinstance(self.instance, StatefulDynamics):
+            self._check_stateful_dynamics(r, v, u, params, dim)
+            return
         out = self.pure("step", (r, v, u), 2, STATE, tail=(DT, params))
         self._new_state_arrays(out, (r, v, u), dim)
         self._rest_and_coast(r, v, u)
         self.passed("step: shapes, new arrays, rest and coasting")
+
+    def _check_stateful_dynamics(self, r, v, u, params, dim):
+        """``step`` with internal state: shapes, new arrays, batch == alone; rest stays rest
+        (zero internal state, zero command), and at the steady internal state of a held
+        command the internal state does not move."""
+        size = self.instance.internal_size(dim)
+        if not isinstance(size, (int, np.integer)) or size < 0:
+            raise self.fail(f"{self.name}.internal_size({dim}) must be an int >= 0, got {size!r}")
+        internal = self.rng.normal(0.0, 1.0, (BATCH, AGENTS, int(size)))
+        out = self.pure("step", (r, v, u), 3, STATE, tail=(DT, params, internal))
+        self._new_state_arrays(out[:2], (r, v, u), dim)
+        self.expect_array(out[2], "step", "internal", (BATCH, AGENTS, int(size)), "(B, A, K)")
+        if np.shares_memory(out[2], internal):
+            raise self.fail(f"{self.name}.step returned internal sharing memory with its input; "
+                            "it must return new arrays")
+        own = self.instance.tunable_values({}, BATCH)
+        zero = np.zeros_like(u)
+        rest = self.call("step", r, np.zeros_like(v), zero, DT, own, np.zeros_like(internal))
+        if not (np.array_equal(rest[0], r) and np.array_equal(rest[1], np.zeros_like(v))
+                and np.array_equal(rest[2], np.zeros_like(internal))):
+            raise self.fail(f"{self.name}.step moved an agent at rest (zero internal state, zero "
+                            "command); rest must be an equilibrium")
+        steady = self.call("steady_internal", v, u, own)
+        self.expect_array(steady, "steady_internal", "output", (BATCH, AGENTS, int(size)), "(B, A, K)")
+        held = self.call("derivative", r, v, u, own, steady)
+        if not np.allclose(held[2], 0.0, atol=1e-9):
+            raise self.fail(f"{self.name}.derivative: the internal state moves at "
+                            f"steady_internal() under a held command (max rate "
+                            f"{np.max(np.abs(held[2])):g}); it must be the rest of the internal state")
+        self.passed("step (stateful): shapes, new arrays, rest; steady_internal is a rest")
 
     def _new_state_arrays(self, out, args, dim):
         for value, what in zip(out, STATE[:2]):
