@@ -153,7 +153,8 @@ class Quadrotor(StatefulDynamics):
 
 
 def update_table(params, dt):
-    """The 14 update coefficients of every candidate, each a (B, 1, 1) column.
+    """The 14 update coefficients of every candidate, each a (B, 1, 1) column (or (1, 1, 1)
+    when every candidate has the same).
 
     Each distinct ``(attitude_frequency, attitude_damping, drag)`` is computed once
     (:func:`formation.plugins.quadrotor_lag.update_coefficients`, cached), as the ``start``
@@ -167,28 +168,33 @@ def update_table(params, dt):
 
     Returns
     -------
-    list of ndarray, each shape (B, 1, 1)
+    list of ndarray, each shape (B, 1, 1) or (1, 1, 1)
     """
-    keys = np.stack([np.asarray(params[n], dtype=np.float64).reshape(-1)
-                     for n in ("attitude_frequency", "attitude_damping", "drag")], axis=-1)
-    values, inverse = np.unique(keys, axis=0, return_inverse=True)
-    table = np.array([lag.update_coefficients(w, z, c, float(dt))
-                      for w, z, c in values.tolist()], dtype=np.float64)
-    rows = table[inverse.reshape(-1)]
+    rows = _per_candidate(params, ("attitude_frequency", "attitude_damping", "drag"),
+                          lambda w, z, c: lag.update_coefficients(w, z, c, float(dt)))
     return [column(rows[:, k]) for k in range(lag.COEFFICIENTS)]
 
 
 def limit_table(params, gravity):
-    """Every candidate's ``(tan(max_tilt), thrust cap, planar horizontal cap)``, (B,) each,
-    each distinct ``(max_tilt, max_thrust_ratio)`` computed once with :func:`math.tan`
-    (:func:`formation.plugins.quadrotor_lag.thrust_limits`, as the ``start`` kernel does)."""
-    keys = np.stack([np.asarray(params[n], dtype=np.float64).reshape(-1)
-                     for n in ("max_tilt", "max_thrust_ratio")], axis=-1)
-    values, inverse = np.unique(keys, axis=0, return_inverse=True)
-    table = np.array([_limits(t, q, gravity) for t, q in values.tolist()],
-                     dtype=np.float64).reshape(-1, 3)
-    rows = table[inverse.reshape(-1)]
+    """Every candidate's ``(tan(max_tilt), thrust cap, planar horizontal cap)``, (B,) each (or
+    (1,) when every candidate has the same), each distinct ``(max_tilt, max_thrust_ratio)``
+    computed once with :func:`math.tan` (:func:`formation.plugins.quadrotor_lag.thrust_limits`,
+    as the ``start`` kernel does)."""
+    rows = _per_candidate(params, ("max_tilt", "max_thrust_ratio"),
+                          lambda t, q: _limits(t, q, gravity))
     return rows[:, 0], rows[:, 1], rows[:, 2]
+
+
+def _per_candidate(params, names, function):
+    """``function(*values)`` of every candidate's ``names``, rows of an ndarray (B, n), or
+    one row when all candidates share their values (the common case: no design sets them)."""
+    keys = np.stack([np.asarray(params[n], dtype=np.float64).reshape(-1) for n in names],
+                    axis=-1)
+    if np.all(keys == keys[:1]):
+        return np.array([function(*keys[0].tolist())], dtype=np.float64)
+    values, inverse = np.unique(keys, axis=0, return_inverse=True)
+    table = np.array([function(*row) for row in values.tolist()], dtype=np.float64)
+    return table[inverse.reshape(-1)]
 
 
 @functools.lru_cache(maxsize=4096)

@@ -12,6 +12,11 @@ from formation.kernels import DynamicsKernels, Packed
 from formation.params import Param
 
 
+#: below ``min_speed`` times this an agent has no heading of its own: one flying at
+#: ``min_speed`` keeps its heading though its speed rounds to a hair below it
+STALLED = 1.0 - 1e-6
+
+
 class Unicycle(Dynamics):
     """Fixed-wing kinematics: a speed it cannot leave, a turn rate it cannot exceed.
 
@@ -34,7 +39,8 @@ class Unicycle(Dynamics):
     of turning while the speed changes is of order ``a w dt^3``.
 
     An agent slower than ``min_speed`` at the start of a step (a run that starts
-    at rest) has no heading to keep: it takes the direction of the command's
+    at rest; by more than a millionth of it, :data:`STALLED`, so rounding does
+    not count) has no heading to keep: it takes the direction of the command's
     horizontal part (``+x`` if that is zero) and the speed ``min_speed``. Such
     an agent is not at rest after the step: a fixed wing cannot stop.
 
@@ -173,21 +179,23 @@ def start_heading(velocities, acceleration, bounds):
     Returns
     -------
     heading : ndarray, shape (B, A, 2)
-        Unit vector of the horizontal velocity; below ``min_speed``, of the horizontal
-        command (``+x`` where it is zero).
+        Unit vector of the horizontal velocity; below ``min_speed`` (times
+        :data:`STALLED`), of the horizontal command (``+x`` where it is zero).
     speed : ndarray, shape (B, A)
-        The horizontal speed clipped to ``max_speed``; ``min_speed`` below it.
+        The horizontal speed clipped to ``[min_speed, max_speed]`` (``min_speed`` too below
+        it).
     """
     vx, vy = velocities[..., 0], velocities[..., 1]
     ux, uy = acceleration[..., 0], acceleration[..., 1]
     speed = np.sqrt(vx * vx + vy * vy)
     command = np.sqrt(ux * ux + uy * uy)
-    slow = speed < bounds.min_speed
+    slow = speed < bounds.min_speed * STALLED
     steered = slow & (command > 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         tx = np.where(slow, np.where(steered, ux / command, 1.0), vx / speed)
         ty = np.where(slow, np.where(steered, uy / command, 0.0), vy / speed)
-    held = np.where(slow, bounds.min_speed, np.minimum(speed, bounds.max_speed))
+    held = np.where(slow, bounds.min_speed,
+                    np.minimum(np.maximum(speed, bounds.min_speed), bounds.max_speed))
     return np.stack([tx, ty], axis=-1), held
 
 

@@ -16,6 +16,8 @@ from formation.kernels import kernel
 
 DT, HALF_DT, DT2_HALF = range(3)
 MIN_SPEED, MAX_SPEED, MAX_TURN, MAX_ACCEL, MAX_CLIMB = range(5)
+#: below min_speed times this an agent has no heading of its own (formation.plugins.unicycle)
+STALLED = 1.0 - 1e-6
 
 
 @kernel
@@ -49,7 +51,7 @@ def unicycle(data, tune, state, dt, r, v, a, r_next, v_next):
     for i in range(n_agents):
         vx, vy, ux, uy = v[i, 0], v[i, 1], a[i, 0], a[i, 1]
         speed = math.sqrt(vx * vx + vy * vy)
-        if speed < low:                     # too slow to have a heading: the command's, or +x
+        if speed < low * STALLED:           # too slow to have a heading: the command's, or +x
             command = math.sqrt(ux * ux + uy * uy)
             if command > 0.0:
                 tx, ty = ux / command, uy / command
@@ -58,7 +60,7 @@ def unicycle(data, tune, state, dt, r, v, a, r_next, v_next):
             s0 = low
         else:
             tx, ty = vx / speed, vy / speed
-            s0 = min(speed, high)
+            s0 = clip(speed, low, high)
         along = clip(ux * tx + uy * ty, -accel, accel)
         rate = clip((uy * tx - ux * ty) / s0, -turn, turn)
         length, s1 = clipped_ramp(s0, along, dt, dt2_half, low, high)
