@@ -17,6 +17,14 @@ from formation.params import Param
 STALLED = 1.0 - 1e-6
 
 
+#: the turn's half angle up to which :func:`half_turn` sums the series (beyond: ``math``)
+SERIES_LIMIT = 0.5
+#: Taylor coefficients of ``sin(h) / h`` and ``cos(h)`` in ``h^2`` (degree 7: below 1e-18 of
+#: the sum for ``|h| <= SERIES_LIMIT``)
+SINC_SERIES = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(8))
+COS_SERIES = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(8))
+
+
 class Unicycle(Dynamics):
     """Fixed-wing kinematics: a speed it cannot leave, a turn rate it cannot exceed.
 
@@ -34,7 +42,8 @@ class Unicycle(Dynamics):
     stops at a bound, :func:`clipped_ramp`), and the position moves along the
     circular arc of the step's turn ``w dt`` whose length is that exact path
     length: ``r += L sinc(w dt / 2) (t rotated by w dt / 2)``, ``v = s1 (t rotated
-    by w dt)``. The arc is exact for a held turn at constant speed, a straight
+    by w dt)`` (the sine and cosine of the half turn by their series up to half a
+    radian, :func:`half_turn`). The arc is exact for a held turn at constant speed, a straight
     line is the double integrator along the path (up to rounding), and the error
     of turning while the speed changes is of order ``a w dt^3``.
 
@@ -64,7 +73,7 @@ class Unicycle(Dynamics):
     """
 
     params = (
-        Param("min_speed", "m/s", "lowest horizontal speed (stall); > 0", 3.0, lower=0.0,
+        Param("min_speed", "m/s", "lowest horizontal speed (stall)", 3.0, lower=0.0,
               lower_open=True, role="tunable"),
         Param("max_speed", "m/s", "highest horizontal speed", 12.0, lower=0.0, lower_open=True,
               role="tunable"),
@@ -103,9 +112,9 @@ class Unicycle(Dynamics):
         length, end_speed = clipped_ramp(speed, along, dt, dt * dt / 2.0, bounds.min_speed,
                                          bounds.max_speed)
         half = rate * (0.5 * dt)
-        sn, cs = _elementwise(math.sin, half), _elementwise(math.cos, half)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            chord = np.where(half == 0.0, length, length * (sn / half))
+        sinc, cs = half_turn(half)
+        sn = half * sinc
+        chord = length * sinc
         mx = cs * heading[..., 0] - sn * heading[..., 1]
         my = sn * heading[..., 0] + cs * heading[..., 1]
         r_next, v_next = np.empty_like(positions), np.empty_like(velocities)
@@ -239,6 +248,27 @@ def clipped_ramp(start, rate, dt, dt2_half, low, high):
     distance = np.where(above, to_high, np.where(below, to_low, inside))
     end = np.where(above, high, np.where(below, low, raw))
     return distance, np.broadcast_to(end, np.shape(distance)).copy()
+
+
+def half_turn(half):
+    """``sin(h) / h`` and ``cos(h)`` of every half turn ``h = w dt / 2`` (rad), (B, A) each.
+
+    Up to :data:`SERIES_LIMIT` (every turn of a vehicle that turns less than a radian a
+    step) their Taylor series in ``h^2`` by Horner's rule, as the kernel sums them: exact to
+    rounding, the same operations on both sides and some ten times cheaper than ``sin`` and
+    ``cos``; beyond it :func:`math.sin` and :func:`math.cos`, as the kernel calls them."""
+    x = half * half
+    sinc = np.full_like(half, SINC_SERIES[-1])
+    cos = np.full_like(half, COS_SERIES[-1])
+    for k in range(len(SINC_SERIES) - 2, -1, -1):
+        sinc = sinc * x + SINC_SERIES[k]
+        cos = cos * x + COS_SERIES[k]
+    wide = np.abs(half) > SERIES_LIMIT
+    if wide.any():
+        sn = _elementwise(math.sin, half[wide])
+        sinc[wide] = sn / half[wide]
+        cos[wide] = _elementwise(math.cos, half[wide])
+    return sinc, cos
 
 
 def _elementwise(function, values):

@@ -5,7 +5,8 @@ contract of :mod:`formation.kernels`.
 method computes them; ``tune``: the candidate's ``min_speed``, ``max_speed``,
 ``max_turn_rate``, ``max_acceleration`` and ``max_climb_rate`` (declaration order); no
 state. Every agent follows :meth:`Unicycle.step`'s arithmetic operation for operation
-(:func:`math.sin` and :func:`math.cos` there as here), so the two agree bit for bit.
+(the half turn's series, or :func:`math.sin` and :func:`math.cos`, there as here), so the
+two agree bit for bit.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from __future__ import annotations
 import math
 
 from formation.kernels import kernel
+from formation.plugins.unicycle import COS_SERIES, SERIES_LIMIT, SINC_SERIES
 
 DT, HALF_DT, DT2_HALF = range(3)
 MIN_SPEED, MAX_SPEED, MAX_TURN, MAX_ACCEL, MAX_CLIMB = range(5)
@@ -65,8 +67,17 @@ def unicycle(data, tune, state, dt, r, v, a, r_next, v_next):
         rate = clip((uy * tx - ux * ty) / s0, -turn, turn)
         length, s1 = clipped_ramp(s0, along, dt, dt2_half, low, high)
         half = rate * data[HALF_DT]
-        sn, cs = math.sin(half), math.cos(half)
-        chord = length if half == 0.0 else length * (sn / half)
+        if abs(half) <= SERIES_LIMIT:
+            x = half * half
+            sinc, cs = SINC_SERIES[7], COS_SERIES[7]
+            for k in range(6, -1, -1):
+                sinc = sinc * x + SINC_SERIES[k]
+                cs = cs * x + COS_SERIES[k]
+        else:
+            sinc = math.sin(half) / half
+            cs = math.cos(half)
+        sn = half * sinc
+        chord = length * sinc
         mx = cs * tx - sn * ty
         my = sn * tx + cs * ty
         r_next[i, 0] = r[i, 0] + chord * mx
