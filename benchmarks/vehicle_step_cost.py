@@ -5,16 +5,24 @@ seeded) on the compiled backend with the scenario's dynamics replaced by each of
 given ones (``dynamics={kind: NAME}``, as ``--set`` would), and reports the wall time per
 agent-step (one agent advanced by one step, the whole step loop: terms, schedule, limits,
 dynamics, checks and metrics) and its ratio to the double integrator's, measured in the
-same run. The vehicles fly different trajectories (some settle sooner, some fail), so the
-figures are per agent-step, not per simulation. The dynamics are timed in turns, each
-round once each, and each keeps its fastest round, so a load that comes and goes on a
-shared machine weighs on all alike.
+same run. The dynamics are timed in turns, each round once each, and each keeps its
+fastest round, so a load that comes and goes on a shared machine weighs on all alike.
+
+The vehicles fly different trajectories: on the paper as it stands some settle sooner and
+some collide, so each dynamics runs a different number of steps with a different batch
+left after compaction (and, in a batch, threads left idle). ``--length fixed`` (the
+default) therefore flies every candidate the same number of steps: the separation check at
+0 m, no clearance check (a fixed wing that cannot turn tightly enough flies through the
+obstacle instead of stopping there), a settling tolerance no run reaches and a horizon of
+``--horizon`` s; the loop is the paper's but for the clearance check. ``--length paper``
+times the paper as it stands.
 
 Usage::
 
     python benchmarks/vehicle_step_cost.py [--dynamics double-integrator,unicycle,quadrotor]
                                            [--batches 1,64] [--designs 16] [--rounds 5]
                                            [--seed 0] [--scenario paper]
+                                           [--length fixed|paper] [--horizon 200]
 
 The first named dynamics is the reference of the ratios.
 """
@@ -32,6 +40,14 @@ import formation
 from formation.engine.backends import choose
 
 DEFAULT_DYNAMICS = "double-integrator,unicycle,quadrotor,first-order-lag"
+
+
+def fixed_length(horizon: float) -> list[str]:
+    """``--set`` overrides that fly every candidate of the paper ``horizon`` s: the
+    separation check at 0 m, no clearance check, a settling tolerance no run reaches."""
+    return [f"time.horizon={horizon!r}",
+            "checks=[{kind: agent-separation, min_distance: 0.0}, {kind: finite-state}]",
+            "settling.tolerance=1.0e-300"]
 
 
 def parse_list(text: str) -> list[str]:
@@ -117,13 +133,19 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="seed of the designs (default: 0)")
     parser.add_argument("--scenario", default="paper",
                         help="scenario file or bundled name (default: paper)")
+    parser.add_argument("--length", choices=("fixed", "paper"), default="fixed",
+                        help="fixed: every candidate flies --horizon s (default); paper: "
+                             "the scenario as it stands")
+    parser.add_argument("--horizon", type=float, default=200.0,
+                        help="simulated time of --length fixed, s (default: 200)")
     args = parser.parse_args(argv)
-    if args.designs < 1 or args.rounds < 1:
-        parser.error("--designs and --rounds must be at least 1")
+    if args.designs < 1 or args.rounds < 1 or args.horizon <= 0:
+        parser.error("--designs and --rounds must be at least 1, --horizon above 0")
 
-    scenarios = {name: formation.load_scenario(args.scenario,
-                                               overrides=[f"dynamics={{kind: {name}}}"])
-                 for name in args.dynamics}
+    fixed = fixed_length(args.horizon) if args.length == "fixed" else []
+    scenarios = {name: formation.load_scenario(
+        args.scenario, overrides=[f"dynamics={{kind: {name}}}", *fixed])
+        for name in args.dynamics}
     first = next(iter(scenarios.values()))
     count = max(b * math.ceil(args.designs / b) for b in args.batches)
     rng = np.random.default_rng(args.seed)
@@ -133,7 +155,8 @@ def main(argv=None) -> int:
     print(f"scenario {first.source}: {first.agents} agents, D={first.model.initial_positions.shape[-1]}, "
           f"dt {first.model.dt:g} s; {count} designs uniform in the design bounds, seed "
           f"{args.seed}; compiled (numba {fast.numba.__version__}, up to {fast.max_threads()} "
-          f"threads); fastest of {args.rounds} rounds")
+          f"threads); fastest of {args.rounds} rounds; length: "
+          f"{'every candidate ' + format(args.horizon, 'g') + ' s' if fixed else 'the paper'}")
     for name, scenario in scenarios.items():           # warm up: imports, compilation
         start = time.perf_counter()
         run_batches(scenario, first.design.initial[None], 1)

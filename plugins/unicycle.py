@@ -18,11 +18,11 @@ STALLED = 1.0 - 1e-6
 
 
 #: the turn's half angle up to which :func:`half_turn` sums the series (beyond: ``math``)
-SERIES_LIMIT = 0.5
-#: Taylor coefficients of ``sin(h) / h`` and ``cos(h)`` in ``h^2`` (degree 7: below 1e-18 of
-#: the sum for ``|h| <= SERIES_LIMIT``)
-SINC_SERIES = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(8))
-COS_SERIES = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(8))
+SERIES_LIMIT = 0.2
+#: Taylor coefficients of ``sin(h) / h`` and ``cos(h)`` in ``h^2``, to degree 5: the first
+#: term left out is below 1e-17 of the sum for ``|h| <= SERIES_LIMIT``
+SINC_SERIES = tuple((-1.0) ** k / math.factorial(2 * k + 1) for k in range(6))
+COS_SERIES = tuple((-1.0) ** k / math.factorial(2 * k) for k in range(6))
 
 
 class Unicycle(Dynamics):
@@ -42,7 +42,7 @@ class Unicycle(Dynamics):
     stops at a bound, :func:`clipped_ramp`), and the position moves along the
     circular arc of the step's turn ``w dt`` whose length is that exact path
     length: ``r += L sinc(w dt / 2) (t rotated by w dt / 2)``, ``v = s1 (t rotated
-    by w dt)`` (the sine and cosine of the half turn by their series up to half a
+    by w dt)`` (the sine and cosine of the half turn by their series up to 0.2
     radian, :func:`half_turn`). The arc is exact for a held turn at constant speed, a straight
     line is the double integrator along the path (up to rounding), and the error
     of turning while the speed changes is of order ``a w dt^3``.
@@ -107,8 +107,7 @@ class Unicycle(Dynamics):
 
     def step(self, positions, velocities, acceleration, dt, params):
         bounds = _Bounds(params)
-        heading, speed = start_heading(velocities, acceleration, bounds)
-        along, rate = path_command(acceleration, heading, speed, bounds)
+        heading, speed, along, rate = start_heading(velocities, acceleration, bounds)
         length, end_speed = clipped_ramp(speed, along, dt, dt * dt / 2.0, bounds.min_speed,
                                          bounds.max_speed)
         half = rate * (0.5 * dt)
@@ -136,8 +135,7 @@ class Unicycle(Dynamics):
         pushes past it; in 3-D ``z' = clip(v_z)``, ``v_z' = u_z`` (zero pushing past the
         climb limit)."""
         bounds = _Bounds(params)
-        heading, speed = start_heading(velocities, acceleration, bounds)
-        along, rate = path_command(acceleration, heading, speed, bounds)
+        heading, speed, along, rate = start_heading(velocities, acceleration, bounds)
         along = np.where(((speed >= bounds.max_speed) & (along > 0.0))
                          | ((speed <= bounds.min_speed) & (along < 0.0)), 0.0, along)
         normal = np.stack([-heading[..., 1], heading[..., 0]], axis=-1)
@@ -159,7 +157,8 @@ class Unicycle(Dynamics):
         the horizontal speed clipped into the band (``+x`` at ``min_speed`` below it, as
         :meth:`step` starts a slow agent with no command), the climb rate clipped."""
         own = self.tunable_values({}, velocities.shape[0])
-        heading, speed = start_heading(velocities, np.zeros_like(velocities), _Bounds(own))
+        heading, speed, _, _ = start_heading(velocities, np.zeros_like(velocities),
+                                             _Bounds(own))
         kept = np.array(velocities, dtype=np.float64)
         kept[..., :2] = speed[..., None] * heading
         if velocities.shape[-1] == 3:
@@ -178,7 +177,13 @@ class _Bounds:
 
 
 def start_heading(velocities, acceleration, bounds):
-    """Every agent's heading and speed at the start of a step.
+    """Every agent's heading direction and speed at the start of a step, and the command's
+    tangential part and turn rate.
+
+    The heading is the horizontal velocity ``w`` (below ``min_speed`` times :data:`STALLED`:
+    the horizontal command, ``+x`` where it is zero), not normalised: the command's parts are
+    ``(u . w) / |w|`` and ``(u x w) / (|w| s)``, which keeps the kernel's chain of dependent
+    operations short.
 
     Parameters
     ----------
@@ -188,34 +193,29 @@ def start_heading(velocities, acceleration, bounds):
     Returns
     -------
     heading : ndarray, shape (B, A, 2)
-        Unit vector of the horizontal velocity; below ``min_speed`` (times
-        :data:`STALLED`), of the horizontal command (``+x`` where it is zero).
+        The unit vector ``w / |w|``.
     speed : ndarray, shape (B, A)
-        The horizontal speed clipped to ``[min_speed, max_speed]`` (``min_speed`` too below
-        it).
+        The horizontal speed clipped to ``[min_speed, max_speed]`` (``min_speed`` when slow).
+    along, rate : ndarray, shape (B, A)
+        The command's clipped tangential component (m/s^2) and turn rate (rad/s).
     """
     vx, vy = velocities[..., 0], velocities[..., 1]
     ux, uy = acceleration[..., 0], acceleration[..., 1]
-    speed = np.sqrt(vx * vx + vy * vy)
+    norm = np.sqrt(vx * vx + vy * vy)
+    speed = np.minimum(np.maximum(norm, bounds.min_speed), bounds.max_speed)
+    slow = norm < bounds.min_speed * STALLED
     command = np.sqrt(ux * ux + uy * uy)
-    slow = speed < bounds.min_speed * STALLED
     steered = slow & (command > 0.0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        tx = np.where(slow, np.where(steered, ux / command, 1.0), vx / speed)
-        ty = np.where(slow, np.where(steered, uy / command, 0.0), vy / speed)
-    held = np.where(slow, bounds.min_speed,
-                    np.minimum(np.maximum(speed, bounds.min_speed), bounds.max_speed))
-    return np.stack([tx, ty], axis=-1), held
-
-
-def path_command(acceleration, heading, speed, bounds):
-    """The command's clipped tangential component (m/s^2) and turn rate (rad/s), (B, A) each."""
-    ux, uy = acceleration[..., 0], acceleration[..., 1]
-    tx, ty = heading[..., 0], heading[..., 1]
+    wx = np.where(slow, np.where(steered, ux, 1.0), vx)
+    wy = np.where(slow, np.where(steered, uy, 0.0), vy)
+    norm = np.where(slow, np.where(steered, command, 1.0), norm)
+    speed = np.where(slow, bounds.min_speed, speed)
     accel, turn = bounds.max_acceleration, bounds.max_turn_rate
-    along = np.minimum(np.maximum(ux * tx + uy * ty, -accel), accel)
-    rate = np.minimum(np.maximum((uy * tx - ux * ty) / speed, -turn), turn)
-    return along, rate
+    with np.errstate(divide="ignore", invalid="ignore"):
+        along = np.minimum(np.maximum((ux * wx + uy * wy) / norm, -accel), accel)
+        rate = np.minimum(np.maximum((uy * wx - ux * wy) / (norm * speed), -turn), turn)
+        heading = np.stack([wx / norm, wy / norm], axis=-1)
+    return heading, speed, along, rate
 
 
 def clipped_ramp(start, rate, dt, dt2_half, low, high):
@@ -253,22 +253,25 @@ def clipped_ramp(start, rate, dt, dt2_half, low, high):
 def half_turn(half):
     """``sin(h) / h`` and ``cos(h)`` of every half turn ``h = w dt / 2`` (rad), (B, A) each.
 
-    Up to :data:`SERIES_LIMIT` (every turn of a vehicle that turns less than a radian a
-    step) their Taylor series in ``h^2`` by Horner's rule, as the kernel sums them: exact to
-    rounding, the same operations on both sides and some ten times cheaper than ``sin`` and
-    ``cos``; beyond it :func:`math.sin` and :func:`math.cos`, as the kernel calls them."""
+    Up to :data:`SERIES_LIMIT` (every turn of a vehicle that turns less than 0.4 rad a
+    step) their Taylor series in ``h^2`` (:func:`series`), as the kernel sums them: exact to
+    rounding, the same operations on both sides and a fraction of ``sin`` and ``cos``'s
+    cost; beyond it :func:`math.sin` and :func:`math.cos`, as the kernel calls them."""
     x = half * half
-    sinc = np.full_like(half, SINC_SERIES[-1])
-    cos = np.full_like(half, COS_SERIES[-1])
-    for k in range(len(SINC_SERIES) - 2, -1, -1):
-        sinc = sinc * x + SINC_SERIES[k]
-        cos = cos * x + COS_SERIES[k]
+    sinc, cos = series(SINC_SERIES, x), series(COS_SERIES, x)
     wide = np.abs(half) > SERIES_LIMIT
     if wide.any():
         sn = _elementwise(math.sin, half[wide])
         sinc[wide] = sn / half[wide]
         cos[wide] = _elementwise(math.cos, half[wide])
     return sinc, cos
+
+
+def series(c, x):
+    """``c[0] + c[1] x + ... + c[5] x^5`` by Estrin's scheme (a shorter chain of dependent
+    operations than Horner's rule), in the kernel's order."""
+    x2 = x * x
+    return (c[0] + c[1] * x) + x2 * ((c[2] + c[3] * x) + x2 * (c[4] + c[5] * x))
 
 
 def _elementwise(function, values):

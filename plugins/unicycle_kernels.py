@@ -44,6 +44,14 @@ def clipped_ramp(start, rate, dt, dt2_half, low, high):
 
 
 @kernel
+def series(c, x):
+    """``c[0] + c[1] x + ... + c[5] x^5`` by Estrin's scheme, as
+    :func:`formation.plugins.unicycle.series` sums it."""
+    x2 = x * x
+    return (c[0] + c[1] * x) + x2 * ((c[2] + c[3] * x) + x2 * (c[4] + c[5] * x))
+
+
+@kernel
 def unicycle(data, tune, state, dt, r, v, a, r_next, v_next):
     """Every agent's next position and velocity with the command ``a`` held over ``dt``."""
     n_agents, dim = r.shape
@@ -51,28 +59,23 @@ def unicycle(data, tune, state, dt, r, v, a, r_next, v_next):
     turn, accel = tune[MAX_TURN], tune[MAX_ACCEL]
     dt2_half = data[DT2_HALF]
     for i in range(n_agents):
-        vx, vy, ux, uy = v[i, 0], v[i, 1], a[i, 0], a[i, 1]
-        speed = math.sqrt(vx * vx + vy * vy)
-        if speed < low * STALLED:           # too slow to have a heading: the command's, or +x
-            command = math.sqrt(ux * ux + uy * uy)
-            if command > 0.0:
-                tx, ty = ux / command, uy / command
-            else:
-                tx, ty = 1.0, 0.0
+        wx, wy, ux, uy = v[i, 0], v[i, 1], a[i, 0], a[i, 1]
+        norm = math.sqrt(wx * wx + wy * wy)
+        s0 = clip(norm, low, high)
+        if norm < low * STALLED:            # too slow to have a heading: the command's, or +x
+            wx, wy = ux, uy
+            norm = math.sqrt(ux * ux + uy * uy)
             s0 = low
-        else:
-            tx, ty = vx / speed, vy / speed
-            s0 = clip(speed, low, high)
-        along = clip(ux * tx + uy * ty, -accel, accel)
-        rate = clip((uy * tx - ux * ty) / s0, -turn, turn)
+            if not norm > 0.0:
+                wx, wy, norm = 1.0, 0.0, 1.0
+        along = clip((ux * wx + uy * wy) / norm, -accel, accel)
+        rate = clip((uy * wx - ux * wy) / (norm * s0), -turn, turn)
+        tx, ty = wx / norm, wy / norm
         length, s1 = clipped_ramp(s0, along, dt, dt2_half, low, high)
         half = rate * data[HALF_DT]
         if abs(half) <= SERIES_LIMIT:
             x = half * half
-            sinc, cs = SINC_SERIES[7], COS_SERIES[7]
-            for k in range(6, -1, -1):
-                sinc = sinc * x + SINC_SERIES[k]
-                cs = cs * x + COS_SERIES[k]
+            sinc, cs = series(SINC_SERIES, x), series(COS_SERIES, x)
         else:
             sinc = math.sin(half) / half
             cs = math.cos(half)
