@@ -182,7 +182,8 @@ def start_heading(velocities, acceleration, bounds):
 
     The heading is the horizontal velocity ``w`` (below ``min_speed`` times :data:`STALLED`:
     the horizontal command, ``+x`` where it is zero), not normalised: the command's parts are
-    ``(u . w) / |w|`` and ``(u x w) / (|w| s)``, which keeps the kernel's chain of dependent
+    ``(u . w) / |w|`` and ``(u x w) / (|w| s)``, with one division ``1 / |w|`` where the
+    speed is inside its band (``s = |w|``), which keeps the kernel's chain of dependent
     operations short.
 
     Parameters
@@ -212,9 +213,11 @@ def start_heading(velocities, acceleration, bounds):
     speed = np.where(slow, bounds.min_speed, speed)
     accel, turn = bounds.max_acceleration, bounds.max_turn_rate
     with np.errstate(divide="ignore", invalid="ignore"):
-        along = np.minimum(np.maximum((ux * wx + uy * wy) / norm, -accel), accel)
-        rate = np.minimum(np.maximum((uy * wx - ux * wy) / (norm * speed), -turn), turn)
-        heading = np.stack([wx / norm, wy / norm], axis=-1)
+        inverse = 1.0 / norm
+        per_speed = np.where(speed == norm, inverse, 1.0 / speed)
+        along = np.minimum(np.maximum((ux * wx + uy * wy) * inverse, -accel), accel)
+        rate = np.minimum(np.maximum((uy * wx - ux * wy) * inverse * per_speed, -turn), turn)
+        heading = np.stack([wx * inverse, wy * inverse], axis=-1)
     return heading, speed, along, rate
 
 

@@ -68,9 +68,11 @@ def unicycle(data, tune, state, dt, r, v, a, r_next, v_next):
             s0 = low
             if not norm > 0.0:
                 wx, wy, norm = 1.0, 0.0, 1.0
-        along = clip((ux * wx + uy * wy) / norm, -accel, accel)
-        rate = clip((uy * wx - ux * wy) / (norm * s0), -turn, turn)
-        tx, ty = wx / norm, wy / norm
+        inverse = 1.0 / norm
+        per_speed = inverse if s0 == norm else 1.0 / s0
+        along = clip((ux * wx + uy * wy) * inverse, -accel, accel)
+        rate = clip((uy * wx - ux * wy) * inverse * per_speed, -turn, turn)
+        tx, ty = wx * inverse, wy * inverse
         length, s1 = clipped_ramp(s0, along, dt, dt2_half, low, high)
         half = rate * data[HALF_DT]
         if abs(half) <= SERIES_LIMIT:
