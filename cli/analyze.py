@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import NumberList, echo_json, echo_table, load, set_option
+from formation.cli.common import FiniteFloat, NumberList, echo_json, echo_table, load, set_option
 
 @click.command()
 @click.argument("scenario", metavar="[SCENARIO]", default="paper", required=False)
@@ -14,7 +14,7 @@ from formation.cli.common import NumberList, echo_json, echo_table, load, set_op
               help="Raw design vector, comma-separated (default: the scenario's initial point).")
 @click.option("--mode", default=None, metavar="MODE",
               help="Gain mode to analyse: cruise or avoidance (default: avoidance).")
-@click.option("--obstacle-distance", type=float, default=None, metavar="D",
+@click.option("--obstacle-distance", type=FiniteFloat(), default=None, metavar="D",
               help="Keep the obstacle, frozen with the leader D m from its centre (default: "
                    "the obstacle terms are dropped).")
 @set_option

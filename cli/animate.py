@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import NumberList, echo_json, load, scenario_argument, set_option
+from formation.cli.common import FiniteFloat, NumberList, echo_json, load, scenario_argument, set_option
 
 
 @click.command()
@@ -22,7 +22,7 @@ from formation.cli.common import NumberList, echo_json, load, scenario_argument,
               help="Frames per second of the file.")
 @click.option("--frames", type=click.IntRange(min=2, max=2000), default=120, show_default=True,
               help="Largest number of frames, spread evenly over the run.")
-@click.option("--trail", type=click.FloatRange(min=0.0), default=20.0, show_default=True,
+@click.option("--trail", type=FiniteFloat(min=0.0), default=20.0, show_default=True,
               help="Length of each agent's trail, s.")
 @click.option("--json", "as_json", is_flag=True, help="Print what was written as one JSON object.")
 def animate(scenario, designs, overrides, out, fps, frames, trail, as_json):

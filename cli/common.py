@@ -7,6 +7,8 @@ importing a command module for its ``--help`` stays cheap.
 
 from __future__ import annotations
 
+import math
+
 import click
 
 scenario_argument = click.argument("scenario", metavar="SCENARIO")
@@ -87,6 +89,21 @@ def echo_table(rows: list[tuple[str, str]]) -> None:
         click.echo(f"{label:<{width}}  {value}")
 
 
+class FiniteFloat(click.FloatRange):
+    """A float option within an optional range, NaN and infinity refused (click's ``FloatRange``
+    lets NaN through: every comparison with it is false)."""
+
+    name = "number"
+
+    def convert(self, value, param, ctx):
+        number = super().convert(value, param, ctx)
+        if not math.isfinite(number):
+            bounds = self._describe_range() if (self.min, self.max) != (None, None) else ""
+            self.fail(f"{value!r} is not a finite number" + (f" in {bounds}" if bounds else ""),
+                      param, ctx)
+        return number
+
+
 def robust_options(command):
     """``--robust``, ``--draws``, ``--draw-seed``, ``--max-failure-rate``, ``--tie-break``: a
     statistic over draws."""
@@ -99,7 +116,7 @@ def robust_options(command):
                      help="Number of draws (default: the scenario's uncertainty.draws)."),
         click.option("--draw-seed", type=click.IntRange(min=0, max=2**63 - 1), default=None,
                      help="Seed of the draws (default: the scenario's uncertainty.seed)."),
-        click.option("--max-failure-rate", type=click.FloatRange(min=0.0, max=1.0), default=None,
+        click.option("--max-failure-rate", type=FiniteFloat(min=0.0, max=1.0), default=None,
                      help="Largest share of draws that may fail (default 0)."),
         click.option("--tie-break", default=None, metavar="STAT",
                      help="A second statistic that orders designs of equal --robust statistic, "
@@ -132,12 +149,15 @@ def open_executor(workers, scheduler):
 
 # -- what the optimising commands share (optimize, compare, pareto, reproduce) ---------------
 
+MAX_BUDGET = 10**9
+"""The largest ``--budget``: a billion simulations is years of compute on one machine."""
+
 DEFAULT_SCENARIO = "paper"
 """The scenario of ``optimize``, ``compare`` and ``pareto`` when none is given."""
 
 method_option = click.option("--method", default="interior-point", show_default=True,
                              help="Optimiser plug-in (see 'formation plugins').")
-budget_option = click.option("--budget", type=click.IntRange(min=1), default=300, show_default=True,
+budget_option = click.option("--budget", type=click.IntRange(min=1, max=MAX_BUDGET), default=300, show_default=True,
                              help="Largest number of evaluations (simulations).")
 prefilter_option = click.option("--prefilter", type=click.Choice(["none", "stability"]), default="none",
                                 show_default=True,

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import (NumberList, echo_json, executor_options, load, open_executor,
+from formation.cli.common import (FiniteFloat, NumberList, echo_json, executor_options, load, open_executor,
                                   scenario_argument, set_option)
 
 FILES = ("summary.json", "draws.csv", "histogram.png")
@@ -44,7 +44,7 @@ class LabelledDesign(NumberList):
 @click.option("--metric", default="settling_time", show_default=True,
               help="The metric summarised: a result name (or an alias such as obstacle_clearance, "
                    "reported as min_obstacle_distance).")
-@click.option("--cvar", "cvar_level", type=click.FloatRange(min=0.0, max=1.0, min_open=True),
+@click.option("--cvar", "cvar_level", type=FiniteFloat(min=0.0, max=1.0, min_open=True),
               default=0.1, show_default=True, help="CVaR level: the mean of this worst share.")
 @executor_options
 @set_option

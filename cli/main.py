@@ -129,7 +129,20 @@ def main(argv: list[str] | None = None) -> int:
     global _debug
     _debug = os.environ.get(DEBUG_ENV, "").strip() not in ("", "0")
     _note_compilation()
+    _quiet_float_warnings()
     return _run(argv)
+
+
+def _quiet_float_warnings() -> None:
+    """numpy's floating-point warnings (overflow, invalid value) never reach the terminal as
+    extra lines: what they mean reaches the user as a result (``nan``, a failure) or as the
+    one-line error that follows (``--debug`` shows them)."""
+    import warnings
+
+    if not _debug:
+        warnings.filterwarnings("ignore", category=RuntimeWarning,
+                                message=r".*(overflow|underflow|invalid value|divide by zero) "
+                                        r"encountered")
 
 
 def _note_compilation() -> None:

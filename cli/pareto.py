@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import (DEFAULT_SCENARIO, NumberList, echo_json, executor_options, load,
+from formation.cli.common import (DEFAULT_SCENARIO, FiniteFloat, NumberList, echo_json, executor_options, load,
                                   open_executor, option_option, parse_options, prefilter_option,
                                   robust_options, set_option)
 from formation.cli.progress import Progress
@@ -35,7 +35,7 @@ from formation.cli.validation import PYMOO_SEED, declared
 @click.option("--extreme-share", type=NumberList(), default=None, metavar="s1,s2,...",
               help="Part of the budget for each objective's extreme search (one number: split "
                    "equally; default 0.25 for the first objective, 0.05 for each other).")
-@click.option("--refine-share", type=float, default=None, metavar="SHARE",
+@click.option("--refine-share", type=FiniteFloat(), default=None, metavar="SHARE",
               help="Part of the budget spent last on small steps from the front's designs "
                    "(default 0.15; 0: NSGA spends the rest).")
 @option_option

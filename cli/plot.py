@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import NumberList, echo_json, load, scenario_argument, set_option
+from formation.cli.common import FiniteFloat, NumberList, echo_json, load, scenario_argument, set_option
 
 
 @click.group()
@@ -24,11 +24,11 @@ def plot() -> None:
 @click.option("--design", type=NumberList(), default=None,
               help="Raw design vector (default: the scenario's initial point).")
 @set_option
-@click.option("--time", "at", type=click.FloatRange(min=0.0), default=None,
+@click.option("--time", "at", type=FiniteFloat(min=0.0), default=None,
               help="Simulated time, s (default: the closest approach to an obstacle).")
 @click.option("--agent", type=click.IntRange(min=1), default=1, show_default=True,
               help="The agent whose field is drawn (1-based).")
-@click.option("--compare-power", "powers", type=float, multiple=True, default=(1.0,), show_default=True,
+@click.option("--compare-power", "powers", type=FiniteFloat(), multiple=True, default=(1.0,), show_default=True,
               help="Exponent drawn beside the scenario's in the profile. Repeatable.")
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True, metavar="FILE.png",
               help="The figure; the suffix picks the format (.png, .pdf, .svg).")

@@ -57,6 +57,11 @@ class FormationTypeError(FormationError, TypeError):
     """A value of the wrong type given through the Python API (``load_scenario(123)``)."""
 
 
+class OutputError(FormationError, OSError):
+    """An output path that is not, and does not lead to, a regular file (or nothing yet):
+    a device, FIFO, socket, directory or dangling link is refused, never replaced."""
+
+
 class PluginError(FormationError, ValueError):
     """A plug-in is unknown, broken, claimed twice, or its parameters are invalid."""
 

@@ -4,6 +4,11 @@ Every writer here writes to a temporary file in the destination's directory
 and moves it into place with :func:`os.replace`, which is atomic on POSIX and
 Windows when source and destination share a file system. Heavy libraries
 (numpy, matplotlib) are imported only by the writers that need them.
+
+A write lands only on a regular file (:func:`destination`): an existing device node, FIFO,
+socket or directory at the path is refused with an :class:`OutputError`, never replaced (as
+root, a rename onto ``/dev/null`` would replace the system's device), and a symlink is
+followed to a regular file (written there, the link kept) or refused.
 """
 
 from __future__ import annotations
@@ -11,11 +16,53 @@ from __future__ import annotations
 import json
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Mapping
 from contextlib import contextmanager
 from pathlib import Path
 from typing import IO, Any, Iterator
+
+from formation.errors import OutputError
+
+
+_KINDS = ((stat.S_ISDIR, "a directory"), (stat.S_ISCHR, "a character device"),
+          (stat.S_ISBLK, "a block device"), (stat.S_ISFIFO, "a FIFO"), (stat.S_ISSOCK, "a socket"))
+
+
+def _kind(mode: int) -> str:
+    return next((word for test, word in _KINDS if test(mode)), "not a regular file")
+
+
+def destination(path: str | Path) -> Path:
+    """The regular file a write to ``path`` replaces: ``path`` itself when it is absent or a
+    regular file, a symlink's final target when that is a regular file.
+
+    Raises
+    ------
+    OutputError
+        ``path`` is (or links to) a directory, device, FIFO or socket, or a dangling link.
+    """
+    path = Path(path)
+    try:
+        mode = os.lstat(path).st_mode
+    except FileNotFoundError:
+        return path
+    if stat.S_ISREG(mode):
+        return path
+    if not stat.S_ISLNK(mode):
+        raise OutputError(f"{path}: is {_kind(mode)}, not a regular file; refusing to replace it "
+                          f"(write to a new path)")
+    target = path.resolve()
+    try:
+        mode = os.stat(target).st_mode
+    except OSError:
+        raise OutputError(f"{path}: a symlink to {target}, which does not exist; refusing to "
+                          f"write through it") from None
+    if not stat.S_ISREG(mode):
+        raise OutputError(f"{path}: a symlink to {target}, which is {_kind(mode)}; refusing to "
+                          f"write through it")
+    return target
 
 
 @contextmanager
@@ -33,8 +80,13 @@ def atomic_file(path: str | Path, mode: str = "w") -> Iterator[IO]:
     ------
     file object
         The temporary file; on an exception it is deleted and ``path`` is untouched.
+
+    Raises
+    ------
+    OutputError
+        ``path`` is not a regular file (nor a link to one), before anything is written.
     """
-    path = Path(path)
+    path = destination(path)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
         text = {"encoding": "utf-8", "newline": "\n"} if "b" not in mode else {}

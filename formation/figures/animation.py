@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Sequence
 
 from formation.errors import FormationError
+from formation.output import destination
 from formation.figures.canvas import (LEADER_COLOR, agent_style, design_color, new_figure, obstacle_center,
                      obstacle_radius, settling_parameter)
 
@@ -94,6 +95,7 @@ def animate(scenario, traces: Sequence, labels: Sequence[str], path: Path, fps: 
         images.append(scene.frame(float(t)))
         if progress is not None:
             progress()
+    path = destination(path)
     handle, temporary = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=path.suffix)
     os.close(handle)
     try:

@@ -114,6 +114,13 @@ class Scenario:
         """The scenario as plain data: a deep copy, so editing it leaves the scenario as it is."""
         return copy.deepcopy(self._tree)
 
+    @property
+    def input_files(self) -> dict[str, str]:
+        """``{path: SHA-256 of its text}`` of every file the scenario read besides itself (an
+        uncertainty ``samples_file``): part of a run's identity, so a resume on changed
+        contents is refused."""
+        return dict(self.uncertainty.files) if self.uncertainty is not None else {}
+
     def with_overrides(self, overrides) -> Scenario:
         """A new scenario: this one's tree with ``overrides`` applied, validated and built again.
 

@@ -30,6 +30,7 @@ length two, so no seed's ordinary draws (training or test) are among them.
 from __future__ import annotations
 
 import copy
+import hashlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -96,12 +97,15 @@ class Uncertainty:
         Random fields (empty when ``samples`` is given).
     samples : tuple of dict
         Explicit draws, ``{path: value}`` each (empty when ``variations`` is given).
+    files : dict of str to str
+        ``{path: SHA-256 of its text}`` of every file the section read (a ``samples_file``).
     """
 
     draws: int = 64
     seed: int = 0
     variations: tuple = ()
     samples: tuple = field(default_factory=tuple)
+    files: dict = field(default_factory=dict)
 
     @property
     def paths(self) -> list[str]:
@@ -171,25 +175,27 @@ def parse_uncertainty(w: Where, tree, design_paths) -> Uncertainty | None:
                       "expected exactly one of vary (distributions), samples (explicit draws) "
                       f"or samples_file, got {', '.join(given) or 'none'}")
     if "vary" in node:
+        records = list(w.records(node, "vary", "uncertainty.vary",
+                                 ["path", "distribution", "mean", "std", "low", "high"]))
         variations = tuple(_variation(w, tree, item, path, design_paths)
-                           for _, item, path in w.records(node, "vary", "uncertainty.vary",
-                                                          ["path", "distribution", "mean", "std",
-                                                           "low", "high"]))
+                           for _, item, path in records)
         if not variations:
             raise w.error(node, "vary", "uncertainty.vary", "expected at least one field")
+        _distinct_fields(w, [(item, "path", f"{path}.path", v.path)
+                             for (_, item, path), v in zip(records, variations)])
         return Uncertainty(count, seed, variations)
     if "samples" in node:
         samples = w.sequence(node, "samples", "uncertainty.samples")
         where, label = w, "uncertainty.samples"
     else:
         name = w.field(node, SAMPLES_FILE, "uncertainty")
-        samples, where, label = _samples_file(w, node, name)
+        samples, where, label, files = _samples_file(w, node, name)
     checked = tuple(_sample(where, tree, samples, i, f"{label}[{i}]", design_paths)
                     for i in range(len(samples)))
     if not checked:
         raise where.error(node, "samples", label, "expected at least one draw")
     return Uncertainty(min(count, len(checked)) if "draws" not in node else count, seed,
-                       samples=checked)
+                       samples=checked, files=files if "samples" not in node else {})
 
 
 def _variation(w: Where, tree, item, path: str, design_paths) -> Variation:
@@ -251,24 +257,45 @@ def _sample(w: Where, tree, samples, i: int, path: str, design_paths) -> dict:
             raise w.error(item, key, f"{path}.{key}", f"expected a value of shape "
                           f"{np.shape(nominal)} (the field's), got {value!r}")
         draw[str(key)] = _plain_number(array)
+    _distinct_fields(w, [(item, key, f"{path}.{key}", str(key)) for key in item])
     return draw
 
 
-def _samples_file(w: Where, node, name: str):
-    from formation.yamlio import load_text
+def overlapping(first: str, second: str) -> bool:
+    """Whether two ``--set`` paths name one field, or one lies inside the other
+    (``leader.velocity`` and ``leader.velocity[0]``)."""
+    short, long = sorted((first.strip(), second.strip()), key=len)
+    return short == long or (long.startswith(short) and long[len(short)] in ".[")
 
+
+def _distinct_fields(w: Where, entries) -> None:
+    """Refuse two entries on one field (one would silently win), naming both.
+
+    ``entries``: ``(node, key, label, field path)`` in the file's order."""
+    for j, (node, key, label, field_path) in enumerate(entries):
+        for _, _, other_label, other_path in entries[:j]:
+            if overlapping(field_path, other_path):
+                raise w.error(node, key, label, f"one entry per field: {field_path!r} overlaps "
+                              f"{other_path!r} of {other_label}")
+
+
+def _samples_file(w: Where, node, name: str | None):
+    """The draws of a ``samples_file``, its ``Where``, label and ``{path: sha256 of its text}``
+    (the run identity holds the digest, so a resume on changed samples is refused)."""
+    from formation.yamlio import load_text, read_file
+
+    if name is None:
+        raise w.error(node, "samples_file", "uncertainty.samples_file",
+                      "expected the name of a YAML file of draws, got null")
     base = Path(w.source).parent if Path(w.source).is_file() else Path.cwd()
     path = base / name
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
-        raise w.error(node, "samples_file", "uncertainty.samples_file",
-                      f"cannot read {path}: {exc}") from None
+    text = read_file(path)       # a regular file within the size limit, or one line saying why
     samples = load_text(text, str(path))
     if not isinstance(samples, list):
         raise ScenarioError("expected a list of draws (mappings of --set paths to values)",
                             source=str(path), line=1)
-    return samples, Where(str(path)), "samples"
+    digest = hashlib.sha256(text.encode("utf-8")).hexdigest()
+    return samples, Where(str(path)), "samples", {str(path): digest}
 
 
 def _nominal(w: Where, tree, node, key, path: str, field_path: str, design_paths):

@@ -38,7 +38,7 @@ def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, 
         each method's best-so-far arrays per seed.
     """
     from formation.registry import registry
-    from formation.runs.directory import claim
+    from formation.runs.directory import claim, with_inputs
     from formation.studies.optimisation_run import run_study
 
     methods = list(methods)
@@ -51,7 +51,7 @@ def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, 
                 "prefilter": prefilter, "objective": spec.identity()}
     if any(options.values()):  # absent otherwise: earlier run directories stay resumable
         identity["options"] = options
-    with claim(out, "compare", identity, scenario.tree):
+    with claim(out, "compare", with_inputs(identity, scenario), scenario.tree):
         table, histories = _compare_runs(scenario, methods, budget, seeds, spec, prefilter,
                                          executor, out, progress, run_study, options)
     document = {"scenario": scenario.name, "budget": budget, "seeds": seeds, "methods": table,

@@ -46,7 +46,7 @@ from formation.studies.problem import Problem
 from formation.errors import SIGNAL_NAMES, StudyInterrupted
 from formation.runs.records import Recorder, columns, load_cache
 from formation.registry import registry
-from formation.runs.directory import RunDirectory, StudyError
+from formation.runs.directory import RunDirectory, StudyError, with_inputs
 
 __all__ = ["RunDirectory", "Recorder", "StudyError", "StudyInterrupted", "columns", "load_cache",
            "run_study", "stop_on_signals"]
@@ -147,7 +147,7 @@ def run_study(scenario, method: str, options: dict, budget: int, seed: int,
         identity = {"scenario": scenario.source, "method": method, "options": optimiser.get_params(),
                     "budget": budget, "seed": seed, "prefilter": prefilter,
                     "objective": problem.spec.identity()}
-        run.open(kind, identity, scenario.tree)
+        run.open(kind, with_inputs(identity, scenario), scenario.tree)
     try:
         if run is not None:
             metric_names = problem.metric_names

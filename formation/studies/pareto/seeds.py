@@ -76,8 +76,11 @@ def _last(history) -> float:
 
 def study_identity(scenario, objectives, budget, seed, pop_size, spec, options: dict) -> dict:
     """What defines one seed's study, as plain data (its run directory's identity)."""
-    return {"scenario": scenario.source, "objectives": list(objectives), "budget": budget, "seed": seed,
-            "pop_size": pop_size, "objective": spec.identity(), **options}
+    from formation.runs.directory import with_inputs
+
+    return with_inputs({"scenario": scenario.source, "objectives": list(objectives), "budget": budget,
+                        "seed": seed, "pop_size": pop_size, "objective": spec.identity(), **options},
+                       scenario)
 
 
 @contextmanager

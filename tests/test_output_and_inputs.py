@@ -1,0 +1,150 @@
+"""Issue 28: nothing outside the named output is replaced, no input hangs or reads without
+bound, a changed samples file is a different run, two entries on one field are refused, and
+every command-line number is parsed strictly. Devices and FIFOs are private ones made in
+``tmp_path``, never the system's."""
+
+from __future__ import annotations
+
+import os
+import re
+import stat
+
+import pytest
+
+import formation
+from formation.errors import OutputError, ScenarioError
+from formation.output import destination, write_json, write_text
+from formation.studies.optimisation_run import StudyError, run_study
+from formation.studies.optimize import robust_objective
+from tests.test_reliability import cli
+
+NOISE = "agents.initial.velocity_noise.values"
+
+
+def _fifo(path):
+    os.mkfifo(path)
+    return path
+
+
+def _device(path):
+    os.mknod(path, 0o600 | stat.S_IFCHR, os.makedev(1, 3))  # a private copy of /dev/null's numbers
+    return path
+
+
+# -- outputs -------------------------------------------------------------------------------
+@pytest.mark.parametrize("make, word", [(_fifo, "a FIFO"), (_device, "a character device")])
+def test_a_special_file_at_an_output_path_is_refused_and_kept(tmp_path, make, word):
+    target = make(tmp_path / "target")
+    mode = os.lstat(target).st_mode
+    with pytest.raises(OutputError, match=f"target: is {word}, not a regular file"):
+        write_text(target, "x")
+    assert os.lstat(target).st_mode == mode
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["target"]  # no temporary left
+
+
+def test_a_symlink_is_followed_to_a_regular_file_and_kept(tmp_path):
+    real = tmp_path / "real.json"
+    real.write_text("old")
+    link = tmp_path / "link.json"
+    link.symlink_to(real)
+    write_json(link, {"a": 1})
+    assert link.is_symlink() and os.readlink(link) == str(real)
+    assert real.read_text() == '{\n  "a": 1\n}\n'
+
+
+def test_a_symlink_to_a_fifo_or_nowhere_is_refused(tmp_path):
+    (tmp_path / "to-fifo").symlink_to(_fifo(tmp_path / "fifo"))
+    (tmp_path / "dangling").symlink_to(tmp_path / "nowhere")
+    with pytest.raises(OutputError, match="which is a FIFO"):
+        destination(tmp_path / "to-fifo")
+    with pytest.raises(OutputError, match="which does not exist"):
+        destination(tmp_path / "dangling")
+    assert not (tmp_path / "nowhere").exists()
+
+
+def test_report_out_onto_a_device_is_one_line_exit_2_and_the_device_stays(tmp_path):
+    run = tmp_path / "run"
+    code, _, err = cli("simulate", "paper", "--out", str(run))
+    assert code == 0, err
+    device = _device(tmp_path / "null")
+    code, out, err = cli("report", str(run), "--out", str(device))
+    assert code == 2
+    assert err.strip().splitlines() == [f"formation: error: {device}: is a character device, not a "
+                                        "regular file; refusing to replace it (write to a new path)"]
+    assert stat.S_ISCHR(os.lstat(device).st_mode) and "written" not in out
+
+
+# -- inputs --------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("make, word", [(_fifo, "a FIFO"), (_device, "a device")])
+def test_a_samples_file_that_is_not_a_regular_file_is_not_read(tmp_path, monkeypatch, make, word):
+    make(tmp_path / "samples.yaml")
+    monkeypatch.chdir(tmp_path)  # a bundled scenario's samples_file is relative to the working directory
+    with pytest.raises(ScenarioError, match=f"samples.yaml: expected a YAML file, got {word}"):
+        formation.load_scenario("paper", overrides={"uncertainty": {"samples_file": "samples.yaml"}})
+
+
+def test_a_null_samples_file_is_one_line(tmp_path):
+    with pytest.raises(ScenarioError, match="uncertainty.samples_file: expected the name of a YAML "
+                                            "file of draws, got null"):
+        formation.load_scenario("paper", overrides={"uncertainty": {"samples_file": None}})
+
+
+def _samples(velocity: float) -> str:
+    return "".join(f"- {{{NOISE}: [{velocity}, 0, 0, {velocity}, 0, 0, 0, {-velocity}]}}\n"
+                   for _ in range(2))
+
+
+def test_a_resume_after_the_samples_file_changed_is_refused_naming_it(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    samples = tmp_path / "samples.yaml"
+    samples.write_text(_samples(0.5))
+    overrides = {"uncertainty": {"samples_file": "samples.yaml"}, "objective.cap": 60.0}
+    scenario = formation.load_scenario("paper", overrides=overrides)
+    assert list(scenario.input_files) == [str(samples)]
+    run_study(scenario, "random-search", {"batch": 2}, 2, 1, tmp_path / "run",
+              spec=robust_objective(scenario, "worst"))
+    samples.write_text(_samples(0.7))
+    changed = formation.load_scenario("paper", overrides=overrides)
+    with pytest.raises(StudyError, match=f"the contents of {samples} changed since the run started"):
+        run_study(changed, "random-search", {"batch": 2}, 2, 1, tmp_path / "run",
+                  spec=robust_objective(changed, "worst"))
+
+
+@pytest.mark.parametrize("second", ["leader.velocity[0]", "leader.velocity"])
+def test_two_uncertainty_entries_on_one_field_are_refused_naming_both(second):
+    vary = [{"path": "leader.velocity", "distribution": "normal", "mean": 0.0, "std": 0.1},
+            {"path": second, "distribution": "normal", "mean": 0.0, "std": 0.1}]
+    with pytest.raises(ScenarioError, match=rf"uncertainty.vary\[1\].path: one entry per field: "
+                                            rf"'{re.escape(second)}' "
+                                            rf"overlaps 'leader.velocity' of uncertainty.vary\[0\]"):
+        formation.load_scenario("paper", overrides={"uncertainty.vary": vary})
+
+
+def test_two_keys_of_one_sample_on_one_field_are_refused():
+    sample = {"leader.velocity": [5.0, 5.0], "leader.velocity[1]": 4.0}
+    with pytest.raises(ScenarioError, match="one entry per field"):
+        formation.load_scenario("paper", overrides={"uncertainty": {"samples": [sample]}})
+
+
+# -- numbers on the command line ----------------------------------------------------------
+@pytest.mark.parametrize("args, message", [
+    (["optimize", "--budget", str(2**64)], "Invalid value for '--budget': 18446744073709551616 is "
+                                           "not in the range 1<=x<=1000000000."),
+    (["optimize", "--robust", "worst", "--max-failure-rate", "nan"],
+     "Invalid value for '--max-failure-rate': 'nan' is not a finite number in 0.0<=x<=1.0"),
+    (["evaluate", "--cvar", "nan"], "Invalid value for '--cvar': 'nan' is not a finite number in "
+                                    "0.0<x<=1.0"),
+    (["animate", "--trail", "inf"], "Invalid value for '--trail': 'inf' is not a finite number"),
+])
+def test_a_number_out_of_range_is_one_line_exit_2(args, message):
+    code, _, err = cli(*args)
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and message in err
+
+
+def test_numpy_overflow_warnings_do_not_reach_the_terminal():
+    code, _, err = cli("evaluate", "paper", "--set", "uncertainty.vary[0].std=1e308", "--draws", "2")
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1 and "makes the scenario invalid" in err
