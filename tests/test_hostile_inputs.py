@@ -100,7 +100,7 @@ COMMAND_LINES = [
     (["optimize", "--method", "ga", "--option", "pop_size=-1"], None),
     (["optimize", "--method", "random-search", "--option", "batch=10000000000"], None),
     (["optimize", "--option", "nonsense"], "--option: expected KEY=VALUE, got 'nonsense'"),
-    (["optimize", "--budget", "0"], "Invalid value for '--budget': 0 is not in the range x>=1. "
+    (["optimize", "--budget", "0"], "Invalid value for '--budget': 0 is not in the range 1<=x<=1000000000. "
                                     "(see 'formation optimize --help')"),
     (["optimize", "--method", "no-such-method"], None),
     (["pareto", "--pop-size", "1000000000000", "--budget", "10"],
