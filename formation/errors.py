@@ -62,6 +62,11 @@ class OutputError(FormationError, OSError):
     a device, FIFO, socket, directory or dangling link is refused, never replaced."""
 
 
+class RunFileError(FormationError, ValueError):
+    """A file of a run directory that is not what formation wrote there: not a regular file,
+    too large, not JSON, or of another shape."""
+
+
 class PluginError(FormationError, ValueError):
     """A plug-in is unknown, broken, claimed twice, or its parameters are invalid."""
 

@@ -148,3 +148,93 @@ def test_numpy_overflow_warnings_do_not_reach_the_terminal():
     code, _, err = cli("evaluate", "paper", "--set", "uncertainty.vary[0].std=1e308", "--draws", "2")
     assert code == 2
     assert len(err.strip().splitlines()) == 1 and "makes the scenario invalid" in err
+
+
+# -- report inputs -------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def simulated_run(tmp_path_factory):
+    run = tmp_path_factory.mktemp("run") / "run"
+    code, _, err = cli("simulate", "paper", "--out", str(run))
+    assert code == 0, err
+    return run
+
+
+def _copy(run, tmp_path):
+    import shutil
+
+    target = tmp_path / "r"
+    shutil.copytree(run, target)
+    return target
+
+
+@pytest.mark.parametrize("name, damage, message", [
+    ("result.json", "[]", "result.json: expected an object at the top, as formation writes it, got list"),
+    ("result.json", "null", "result.json: expected an object at the top, as formation writes it, got null"),
+    ("result.json", _fifo, "result.json: not a regular file"),
+    ("result.json", _device, "result.json: not a regular file"),
+    ("safety.json", "garbage", "safety.json: not valid JSON"),
+    ("safety.json", '{"min_agent_distance": 3}', "safety.json, result.json: not what formation writes"),
+    ("command.json", "[1]", "command.json: expected an object at the top"),
+    ("trajectory.npz", b"PK\x03\x04 torn", "trajectory.npz: not a whole trajectory archive"),
+])
+def test_a_damaged_run_folder_is_one_line_exit_2_for_report(simulated_run, tmp_path, name, damage,
+                                                             message):
+    run = _copy(simulated_run, tmp_path)
+    target = run / name
+    if callable(damage):
+        target.unlink()
+        damage(target)
+    elif isinstance(damage, bytes):
+        target.write_bytes(damage)
+    else:
+        target.write_text(damage)
+    code, out, err = cli("report", str(run), "--out", str(tmp_path / "page.html"))
+    assert code == 2, err
+    assert len(err.strip().splitlines()) == 1 and message in err
+    assert not (tmp_path / "page.html").exists()
+
+
+def test_a_fifo_among_the_figures_is_skipped_not_waited_on(simulated_run, tmp_path):
+    run = _copy(simulated_run, tmp_path)
+    _fifo(run / "extra.png")
+    code, out, err = cli("report", str(run), "--out", str(tmp_path / "page.html"))
+    assert code == 0, err
+    assert "2 figures" in out
+
+
+
+def _json_values():
+    from hypothesis import strategies as st
+
+    scalars = st.none() | st.booleans() | st.integers(-10**6, 10**6) | st.floats(allow_nan=False) | st.text(max_size=8)
+    return st.recursive(scalars, lambda inner: st.lists(inner, max_size=4)
+                        | st.dictionaries(st.sampled_from(["settling_time", "min_agent_distance",
+                                                           "value", "agents", "time", "label",
+                                                           "command", "versions", "filter", "x"]),
+                                          inner, max_size=5), max_leaves=12)
+
+
+def test_report_on_any_json_in_a_run_folder_is_a_page_or_one_line(simulated_run, tmp_path):
+    """Property: whatever JSON stands in result.json, safety.json or command.json, report
+    writes a page (exit 0) or says one line (exit 2); never a traceback, never exit 1."""
+    import json
+
+    from hypothesis import HealthCheck, given, settings
+    from hypothesis import strategies as st
+
+    run = _copy(simulated_run, tmp_path)
+    originals = {n: (run / n).read_text() for n in ("result.json",)}
+
+    @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+    @given(name=st.sampled_from(["result.json", "safety.json", "command.json"]), value=_json_values())
+    def check(name, value):
+        for n, text in originals.items():
+            (run / n).write_text(text)
+        (run / "safety.json").unlink(missing_ok=True)
+        (run / "command.json").unlink(missing_ok=True)
+        (run / name).write_text(json.dumps(value))
+        code, _, err = cli("report", str(run), "--out", str(tmp_path / "page.html"))
+        assert code in (0, 2), err
+        assert code == 0 or len(err.strip().splitlines()) == 1, err
+
+    check()
