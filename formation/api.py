@@ -10,7 +10,7 @@ import numpy as np
 from formation.engine.backends import NumpyBackend, choose
 from formation.engine.numpy_engine import Outcome, Trace
 from formation.errors import FormationTypeError
-from formation.scenario.loading import Scenario
+from formation.scenario.loading import Scenario, require_scenario
 
 
 @dataclass
@@ -122,6 +122,7 @@ def simulate(scenario: Scenario, design=None, record: bool = False,
     DesignError
         Wrong number of values, or a value outside its parameter's domain.
     """
+    scenario = require_scenario(scenario)
     if not isinstance(record, bool):
         raise FormationTypeError(f"record: expected True or False, got {record!r}")
     batch = scenario.design.as_batch(design)

@@ -238,3 +238,16 @@ def test_report_on_any_json_in_a_run_folder_is_a_page_or_one_line(simulated_run,
         assert code == 0 or len(err.strip().splitlines()) == 1, err
 
     check()
+
+
+@pytest.mark.parametrize("entry", ["simulate", "evaluate", "optimize", "compare", "pareto", "analyze"])
+def test_every_entry_point_says_what_a_scenario_is_when_given_something_else(entry):
+    from formation.errors import FormationTypeError
+
+    with pytest.raises(FormationTypeError, match="scenario: expected a Scenario .*got NoneType"):
+        getattr(formation, entry)(None, *((["ga"],) if entry == "compare" else ()))
+
+
+def test_a_scenario_may_be_given_by_name():
+    assert formation.simulate("paper").row(0) == formation.simulate(
+        formation.load_scenario("paper")).row(0)

@@ -187,8 +187,10 @@ def evaluate(scenario, design=None, draws: int | None = None, seed: int | None =
     ------
     RobustError, ScenarioError, DesignError
     """
+    from formation.scenario.loading import require_scenario
     from formation.robust.draws import DrawSet
 
+    scenario = require_scenario(scenario)
     check_robust(scenario, "evaluate")
     batch = scenario.design.as_batch(design)
     values = scenario.uncertainty.sample(draws, seed)

@@ -264,6 +264,17 @@ def resolve(path_or_name: str | Path) -> tuple[str, str]:
                         source=str(path_or_name))
 
 
+def require_scenario(scenario, where: str = "scenario") -> Scenario:
+    """``scenario`` itself if it is a :class:`Scenario`; a name or path is loaded; anything else
+    is one :class:`~formation.errors.FormationTypeError` saying what is expected."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, (str, os.PathLike)):
+        return load_scenario(scenario)
+    raise FormationTypeError(f"{where}: expected a Scenario (formation.load_scenario), a bundled "
+                             f"scenario's name or a YAML file's path, got {type(scenario).__name__}")
+
+
 def load_scenario(path, overrides=None) -> Scenario:
     """Load, override and validate a scenario.
 

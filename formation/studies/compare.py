@@ -39,7 +39,10 @@ def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, 
     """
     from formation.registry import registry
     from formation.runs.directory import claim, with_inputs
+    from formation.scenario.loading import require_scenario
     from formation.studies.optimisation_run import run_study
+
+    scenario = require_scenario(scenario)
 
     methods = list(methods)
     options = {name: dict(values) for name, values in (options or {}).items()}

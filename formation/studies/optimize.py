@@ -147,8 +147,10 @@ def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: 
         For a validated study, of the round chosen; ``summary["validation"]``
         lists every round.
     """
+    from formation.scenario.loading import require_scenario
     from formation.studies.optimisation_run import run_study
 
+    scenario = require_scenario(scenario)
     spec = robust_objective(scenario, robust, draws, draw_seed, max_failure_rate, tie_break)
     out = None if out is None else Path(out)
     if validate is not None:

@@ -39,9 +39,11 @@ def analyze(scenario, design=None, mode=None, obstacle_distance=None, starts: in
         ``analysis.to_dict()`` is the ``--json`` document (with ``root_locus``
         when ``out`` is given); ``analysis.rows()`` the table.
     """
+    from formation.scenario.loading import require_scenario
     from formation.analysis import report
     from formation.analysis.closedloop import AnalysisError, mode_index
 
+    scenario = require_scenario(scenario)
     if locus_gain is not None:
         report.locus_variable(scenario, locus_gain, mode_index(scenario, mode))
     analysis = report.analyse(scenario, design, mode=mode, obstacle_distance=obstacle_distance,

@@ -79,11 +79,13 @@ def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds
     -------
     dict
     """
+    from formation.scenario.loading import require_scenario
     from formation.studies.pareto.front import resolve_objectives
     from formation.studies.pareto.extremes import ExtremeSearch, default_shares, designs_from_runs
     from formation.studies.pareto.refine import Refinement
     from formation.studies.optimize import robust_objective
 
+    scenario = require_scenario(scenario)
     names = list(objectives) if objectives else list(scenario.objective.objectives)
     metrics = resolve_objectives(scenario, [n.strip() for n in names])
     floors = parse_constraints(constraints, scenario)
