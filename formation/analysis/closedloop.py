@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation.errors import FormationError
-from formation.interfaces import Dynamics, StatefulTerm, StepContext
+from formation.interfaces import Dynamics, StatefulDynamics, StatefulTerm, StepContext
 from formation.analysis.plant import CBRT_EPS, AnalysisPlant
 
 
@@ -173,10 +173,15 @@ class ClosedLoop:
         self.scenario = scenario
         self.model = scenario.model
         dynamics = self.model.dynamics
-        if type(dynamics).derivative is Dynamics.derivative:
+        if type(dynamics).derivative in (Dynamics.derivative, StatefulDynamics.derivative):
             raise AnalysisError(f"dynamics {dynamics.display_name()} defines no derivative(): the "
                                 f"analysis linearises the continuous-time model its step "
                                 f"integrates (see docs/plugins.md)")
+        if (isinstance(dynamics, StatefulDynamics)
+                and type(dynamics).steady_internal is StatefulDynamics.steady_internal):
+            raise AnalysisError(f"dynamics {dynamics.display_name()} defines no "
+                                f"steady_internal(): the analysis linearises round the internal "
+                                f"state at rest, which it does not know (see docs/plugins.md)")
         for term_id, term in self.model.terms.items():
             if isinstance(term, StatefulTerm):
                 raise AnalysisError(f"controller.terms.{term_id}: {term.display_name()} keeps "
@@ -188,6 +193,8 @@ class ClosedLoop:
         self.agents = scenario.agents
         self.dim = self.model.initial_positions.shape[-1]
         self.size = self.agents * self.dim
+        self.internal_size = 0
+        """``K``: the dynamics' internal floats per agent (0 for a point mass)."""
         self.sources: dict[str, str] = {}
         """How each term was differentiated last: ``analytic`` or ``numeric``."""
         self.plant = AnalysisPlant(self.model.dynamics, point.leader_position,
@@ -195,6 +202,7 @@ class ClosedLoop:
                                    self.model.dynamics.tunable_values(
                                        self.params.for_component("dynamics"), self.batch))
         """The scenario's own dynamics in the leader's frame."""
+        self.internal_size = self.plant.internal_size(self.dim)
         self._repeat: dict[int, object] = {}
 
     @property
@@ -450,20 +458,40 @@ class ClosedLoop:
         return np.transpose(diff, (0, 2, 1))
 
     # -- state vectors -----------------------------------------------------------
-    def pack(self, rho: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """State vectors ``[rho (A*D), w (A*D)]`` for (..., A, D) arrays."""
+    @property
+    def internal_count(self) -> int:
+        """``m = A * K``: internal states of all agents (0 for a point mass)."""
+        return self.agents * self.internal_size
+
+    def pack(self, rho: np.ndarray, w: np.ndarray, internal: np.ndarray | None = None) -> np.ndarray:
+        """State vectors ``[rho (A*D), w (A*D), z (A*K)]`` for (..., A, D) arrays (and (..., A, K)
+        internal states; without ``internal``, ``[rho, w]``)."""
         lead = rho.shape[:-2]
-        return np.concatenate([rho.reshape(*lead, self.size), w.reshape(*lead, self.size)], axis=-1)
+        parts = [rho.reshape(*lead, self.size), w.reshape(*lead, self.size)]
+        if internal is not None:
+            parts.append(np.asarray(internal).reshape(*lead, self.internal_count))
+        return np.concatenate(parts, axis=-1)
 
     def unpack(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``(rho, w)``, each (..., A, D), of state vectors (..., 2n [+ m])."""
         lead = x.shape[:-1]
         return (x[..., :self.size].reshape(*lead, self.agents, self.dim),
-                x[..., self.size:].reshape(*lead, self.agents, self.dim))
+                x[..., self.size:2 * self.size].reshape(*lead, self.agents, self.dim))
 
-    def state_names(self) -> list[str]:
+    def unpack_internal(self, x: np.ndarray) -> np.ndarray:
+        """The internal states (..., A, K) of full state vectors (..., 2n + m)."""
+        lead = x.shape[:-1]
+        return x[..., 2 * self.size:].reshape(*lead, self.agents, self.internal_size)
+
+    def state_names(self, internal: bool = False) -> list[str]:
+        """``rho1_x, ..., w1_x, ...`` and, with ``internal``, ``z1_1, ...`` (agent, then index)."""
         axes = "xyz"[:self.dim]
         names = [f"rho{i + 1}_{a}" for i in range(self.agents) for a in axes]
-        return names + [f"w{i + 1}_{a}" for i in range(self.agents) for a in axes]
+        names += [f"w{i + 1}_{a}" for i in range(self.agents) for a in axes]
+        if internal:
+            names += [f"z{i + 1}_{k + 1}" for i in range(self.agents)
+                      for k in range(self.internal_size)]
+        return names
 
     def input_names(self) -> list[str]:
         axes = "xyz"[:self.dim]

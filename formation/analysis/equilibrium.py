@@ -200,6 +200,17 @@ def _check_at_rest(loop: ClosedLoop, offsets: np.ndarray, tol: float) -> None:
         raise AnalysisError(f"no equilibrium within the limits: moving with the leader against "
                             f"the dynamics of {name} needs a command of {held:.4g} m/s^2, which "
                             f"the limits clip")
+    if loop.plant.stateful:
+        rho, w = offsets[None], np.zeros((1,) + offsets.shape)
+        command = loop.acceleration(rho[:, None], w[:, None], limited=True)[:, 0]
+        internal = loop.plant.rest_internal(rho, w, command)
+        _, _, rate = loop.plant.full_derivative(rho, w, internal, command)
+        moving = float(np.max(np.abs(rate))) if rate.size else 0.0
+        if not np.isfinite(moving) or moving > tol * max(1.0, float(np.max(np.abs(internal),
+                                                                            initial=0.0))):
+            raise AnalysisError(f"dynamics {name}: its steady_internal() is not at rest under the "
+                                f"equilibrium's command (d internal/dt = {moving:.3g}); the "
+                                f"analysis linearises round a rest state")
 
 
 def _residual_scale(loop: ClosedLoop, rho: np.ndarray) -> float:

@@ -23,6 +23,14 @@ The remaining poles are those of the system on the quotient by that
 subspace (the symmetry subspace is invariant, so the Jacobian is block
 triangular in a basis that starts with it), and decide the verdict.
 
+Stateful dynamics (an actuator lag) add their internal state: ``x = [rho, w,
+z]``, ``F_x``, ``F_u`` then the Jacobians of the full right-hand side
+``(drho, dw, dz)`` at the internal state at rest (``steady_internal`` under
+the equilibrium's command), the command a function of ``rho`` and ``w`` only
+(its columns over ``z`` are zero). Internal states nothing reads are dropped
+and the symmetry directions carry the internal state's turning
+(:mod:`~formation.analysis.internal`).
+
 The engine itself is a sampled-data loop: the command is held over each step
 ``dt``. :attr:`Linearisation.sampled_poles` are the eigenvalues of one engine
 step linearised the same way (``Phi = Phi_x + Phi_u L [K_r, K_w]``, with
@@ -39,6 +47,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation.analysis.closedloop import ClosedLoop
+from formation.analysis.internal import read_states, symmetry_basis
 from formation.analysis.symmetry import symmetries
 
 STABILITY_TOL = 1e-8
@@ -51,8 +60,9 @@ def closed_loop_matrices(plant_state: np.ndarray, plant_input: np.ndarray, d_r: 
 
     Parameters
     ----------
-    plant_state, plant_input : ndarray, shapes (..., 2n, 2n), (..., 2n, n)
-        The dynamics' ``F_x``, ``F_u``.
+    plant_state, plant_input : ndarray, shapes (..., S, S), (..., S, n)
+        The dynamics' ``F_x``, ``F_u``; ``S = 2n`` for a point mass, ``2n + m``
+        with ``m`` internal states after the positions and velocities.
     d_r, d_v : ndarray, shape (..., n, n)
         The terms' summed Jacobians.
     limit : ndarray, shape (..., n, n)
@@ -60,12 +70,16 @@ def closed_loop_matrices(plant_state: np.ndarray, plant_input: np.ndarray, d_r: 
 
     Returns
     -------
-    a, b : ndarray, shapes (..., 2n, 2n), (..., 2n, n)
+    a, b : ndarray, shapes (..., S, S), (..., S, n)
         ``dx/dt = a x + b u``.
-    command : ndarray, shape (..., n, 2n)
-        ``L [K_r, K_w]``: the agents' command as a function of the state.
+    command : ndarray, shape (..., n, S)
+        ``L [K_r, K_w, 0]``: the agents' command as a function of the state (the terms do
+        not read the internal state).
     """
     command = limit @ np.concatenate([d_r, d_v], axis=-1)
+    internal = plant_state.shape[-1] - command.shape[-1]
+    if internal:
+        command = np.concatenate([command, np.zeros(command.shape[:-1] + (internal,))], axis=-1)
     return plant_state + plant_input @ command, plant_input @ limit, command
 
 
@@ -105,20 +119,21 @@ class Linearisation:
     Attributes
     ----------
     a, b : ndarray
-        ``dx/dt = a x + b u``, shapes (2n, 2n), (2n, n) with ``n = A*D``.
+        ``dx/dt = a x + b u``, shapes (S, S), (S, n) with ``n = A*D`` and ``S = 2n``
+        plus the internal states kept (stateful dynamics).
     d_r, d_v : ndarray, shape (n, n)
         The terms' summed Jacobians.
-    command : ndarray, shape (n, 2n)
-        ``L [d_r, d_v]``: the agents' (limited) command as a function of the state.
-    plant_state, plant_input : ndarray, shapes (2n, 2n), (2n, n)
+    command : ndarray, shape (n, S)
+        ``L [d_r, d_v, 0]``: the agents' (limited) command as a function of the state.
+    plant_state, plant_input : ndarray, shapes (S, S), (S, n)
         The scenario's dynamics linearised: ``F_x``, ``F_u``.
     sources : dict of str to str
         ``analytic`` or ``numeric``, per term.
     dynamics_source : str
         ``analytic`` (the dynamics' ``derivative_jacobian``) or ``numeric``.
     symmetry_names : list of str
-    symmetry_basis : ndarray, shape (2n, m)
-        The neutral directions ``(g, 0)``.
+    symmetry_basis : ndarray, shape (S, s)
+        The neutral directions ``(g, 0)`` (``(g, 0, dz*/drho g)`` with internal states).
     modes : list of Mode
         Every pole, with ``control.damp``'s damping and natural frequency;
         the symmetry poles labelled (``rotation xy``), the pole whose
@@ -129,6 +144,13 @@ class Linearisation:
     sampled_poles : ndarray
         Eigenvalues of one held-command engine step (symmetry ones at 1 removed).
     dt : float
+    kept : ndarray of int, shape (S,)
+        Which states of the full ``[rho, w, z]`` (2n + A*K) are linearised: all but the
+        internal states nothing reads (:func:`~formation.analysis.internal.read_states`).
+    internal_rest : ndarray, shape (A, K)
+        The internal state at the equilibrium (K = 0 for a point mass).
+    dropped_internal : list of str
+        The internal states left out (nothing reads them).
     """
 
     a: np.ndarray
@@ -150,6 +172,24 @@ class Linearisation:
     dim: int = 1
     state_names: list = field(default_factory=list)
     input_names: list = field(default_factory=list)
+    kept: np.ndarray | None = None
+    internal_rest: np.ndarray | None = None
+    dropped_internal: list = field(default_factory=list)
+
+    @property
+    def internal_states(self) -> int:
+        """How many internal states the linearisation has (0 for a point mass)."""
+        return self.a.shape[0] - 2 * self.agents * self.dim
+
+    def state(self, d_rho: np.ndarray, w: np.ndarray, d_internal: np.ndarray | None = None):
+        """The linear model's state (S,) of a deviation: ``d_rho``, ``w`` (A, D) and, with
+        internal states, ``d_internal`` (A, K) from :attr:`internal_rest` (zero if omitted)."""
+        parts = [np.ravel(d_rho), np.ravel(w)]
+        if self.internal_rest is not None and self.internal_rest.size:
+            parts.append(np.zeros(self.internal_rest.size) if d_internal is None
+                         else np.ravel(d_internal))
+        full = np.concatenate(parts)
+        return full if self.kept is None else full[self.kept]
 
     @property
     def poles(self) -> np.ndarray:
@@ -228,13 +268,14 @@ def _label_modes(a, poles, vectors, basis, names, n):
             weights = np.abs(basis.T @ v)
             labels[k] = names[int(np.argmax(weights))] if len(names) == m else "symmetry"
             taken += 1
-    # decaying partners: eigenvector's velocity part along a generator, position part too
+    # decaying partners: eigenvector's velocity part along a generator (a pair of them when an
+    # actuator lag makes the turning rate oscillate)
     gens = basis[:n]
     for k in range(len(poles)):
-        if labels[k] or abs(poles[k].imag) > 1e-9 * scale:
+        if labels[k]:
             continue
         v = vectors[:, k]
-        vel = v[n:]
+        vel = v[n:2 * n]
         if np.linalg.norm(vel) == 0:
             continue
         weights = np.abs(gens.T @ vel) / np.linalg.norm(vel)
@@ -264,12 +305,25 @@ def linearise(loop: ClosedLoop, offsets: np.ndarray, numeric: bool | None = None
     d_r, d_v = single.jacobian(rho, numeric=numeric)
     limit = single.limit_jacobian(rho)
     command = single.acceleration(rho[:, None], w[:, None], limited=True)[:, 0]
-    f_x, f_u = single.plant.jacobian(rho, w, command)
+    plant = single.plant
+    rest_x, rest_u = plant.jacobian(rho, w, command)
+    internal = plant.rest_internal(rho, w, command)
+    f_x, f_u = ((rest_x, rest_u) if not plant.stateful
+                else plant.full_jacobian(rho, w, internal, command))
+    phi_x, phi_u = plant.full_step_jacobian(rho, w, internal, command)
     a, b, gain = (m[0] for m in closed_loop_matrices(f_x, f_u, d_r, d_v, limit))
     n = single.size
-    names, pos_basis = symmetries(offsets, f_x[0][:, :n] + f_u[0] @ d_r[0])
-    basis = np.vstack([pos_basis, np.zeros_like(pos_basis)])
-    system = control.ss(a, b, np.eye(2 * n), np.zeros((2 * n, n)))
+    kept = read_states(f_x[0], phi_x[0], 2 * n)
+    a, b, gain = a[np.ix_(kept, kept)], b[kept], gain[:, kept]
+    plant_state, plant_input = f_x[0][np.ix_(kept, kept)], f_u[0][kept]
+    phi = phi_x[0][np.ix_(kept, kept)] + phi_u[0][kept] @ gain
+    names, pos_basis = symmetries(offsets, rest_x[0][:, :n] + rest_u[0] @ d_r[0])
+    tangent = None
+    if plant.stateful:     # the internal state at rest follows the turned formation's command
+        tangent = plant.rest_internal_jacobian(rho, w, command)[0] @ (limit[0] @ d_r[0])
+    basis = symmetry_basis(pos_basis, tangent, kept)
+    size = len(kept)
+    system = control.ss(a, b, np.eye(size), np.zeros((size, n)))
     with np.errstate(invalid="ignore", divide="ignore"):
         wn, zeta, poles = control.damp(system, doprint=False)
     poles = np.asarray(poles, dtype=complex)
@@ -282,44 +336,53 @@ def linearise(loop: ClosedLoop, offsets: np.ndarray, numeric: bool | None = None
     labels = _label_modes(a, poles, vectors, basis, names, n)
     modes = [Mode(complex(p), float(z), float(f), lab) for p, z, f, lab in zip(poles, zeta, wn, labels)]
     reduced = np.linalg.eigvals(quotient(a, basis))
-    phi_x, phi_u = single.plant.step_jacobian(rho, w, command)
-    phi = phi_x[0] + phi_u[0] @ gain
     sampled = np.linalg.eigvals(quotient(phi, basis))
-    return Linearisation(a=a, b=b, d_r=d_r[0], d_v=d_v[0], command=gain, plant_state=f_x[0],
-                         plant_input=f_u[0], sources=dict(single.sources),
-                         dynamics_source=single.plant.source, symmetry_names=names,
+    all_names = single.state_names(internal=True)
+    dropped = sorted(set(range(len(all_names))) - set(kept.tolist()))
+    return Linearisation(a=a, b=b, d_r=d_r[0], d_v=d_v[0], command=gain, plant_state=plant_state,
+                         plant_input=plant_input, sources=dict(single.sources),
+                         dynamics_source=plant.source, symmetry_names=names,
                          symmetry_basis=basis, modes=modes, reduced_poles=reduced,
                          sampled_poles=sampled, dt=loop.model.dt, agents=single.agents,
-                         dim=single.dim, state_names=single.state_names(),
-                         input_names=single.input_names())
+                         dim=single.dim, state_names=[all_names[k] for k in kept],
+                         input_names=single.input_names(), kept=kept,
+                         internal_rest=internal[0], dropped_internal=[all_names[k] for k in dropped])
 
 
 def nonlinear_system(loop: ClosedLoop, design: int = 0, limited: bool = True):
     """The nonlinear closed loop in the leader's frame as a python-control ``nlsys``.
 
-    States and inputs as the linear model; outputs are the states. The
-    command is the scenario's terms summed, plus the input, through the
-    limits (``limited``); the state moves by the scenario's own dynamics
-    (:meth:`~formation.interfaces.Dynamics.derivative`). The speed limit, a
-    clip applied after each engine step, has no continuous-time counterpart
-    and is left out.
+    States ``[rho, w]`` and, for stateful dynamics, every internal state
+    ``z`` after them (``2n + A*K``, none dropped); inputs as the linear model;
+    outputs are the states. The command is the scenario's terms summed, plus
+    the input, through the limits (``limited``); the state moves by the
+    scenario's own dynamics (:meth:`~formation.interfaces.Dynamics.derivative`).
+    The speed limit, a clip applied after each engine step, has no
+    continuous-time counterpart and is left out.
     """
     import control
 
     single = loop if loop.batch == 1 else ClosedLoop(loop.scenario, loop.design[design], loop.point)
+    stateful = single.plant.stateful
 
     def update(t, x, u, params):
-        rho, w = single.unpack(np.asarray(x, dtype=np.float64))
+        x = np.asarray(x, dtype=np.float64)
+        rho, w = single.unpack(x)
         ctx = single.context(rho[None], w[None])
         total = sum(single.term_accelerations(ctx).values())
         total = total + np.asarray(u, dtype=np.float64).reshape(1, single.agents, single.dim)
         if limited:
             total, _ = single.model.limits.limit(total, ctx.velocities)
-        drho_dt, dw_dt = single.plant.derivative(rho[None], w[None], total)
-        return np.concatenate([drho_dt.ravel(), dw_dt.ravel()])
+        if not stateful:
+            drho_dt, dw_dt = single.plant.derivative(rho[None], w[None], total)
+            return np.concatenate([drho_dt.ravel(), dw_dt.ravel()])
+        rates = single.plant.full_derivative(rho[None], w[None], single.unpack_internal(x)[None],
+                                             total)
+        return np.concatenate([part.ravel() for part in rates])
 
-    return control.nlsys(update, None, states=single.state_names(), inputs=single.input_names(),
-                         outputs=single.state_names(), name="formation_nonlinear")
+    names = single.state_names(internal=stateful)
+    return control.nlsys(update, None, states=names, inputs=single.input_names(), outputs=names,
+                         name="formation_nonlinear")
 
 
 def loop_margins(lin: Linearisation, agent: int = 0, axis: int = 0) -> dict:

@@ -2,8 +2,8 @@
 
 Each design is linearised (avoidance mode by default, obstacles dropped) at
 its formation equilibrium, as :func:`~formation.analysis.linearise.linearise`
-does (the scenario's own dynamics, continuous and sampled) but for the whole
-batch at once. By default the criterion is the
+does (the scenario's own dynamics, continuous and sampled, with a stateful
+dynamics' internal state) but for the whole batch at once. By default the criterion is the
 *sampled* loop the engine simulates (command held over each step ``dt``):
 a design whose continuous-time loop is stable may still be unstable at the
 simulation's step (in the paper's box when the velocity gains times ``dt``
@@ -27,6 +27,7 @@ import numpy as np
 
 from formation.analysis.closedloop import ClosedLoop, initial_offsets, operating_point
 from formation.analysis.equilibrium import BOUND
+from formation.analysis.internal import read_states, symmetry_basis
 from formation.analysis.symmetry import symmetries
 from formation.analysis.linearise import STABILITY_TOL, closed_loop_matrices, quotient
 
@@ -169,17 +170,25 @@ class StabilityPrefilter:
             d_r, d_v = sub.jacobian(rho)
             limit = sub.limit_jacobian(rho)
             command = sub.acceleration(rho[:, None], w[:, None], limited=True)[:, 0]
-            f_x, f_u = sub.plant.jacobian(rho, w, command)
+            plant = sub.plant
+            rest_x, rest_u = plant.jacobian(rho, w, command)
+            internal = plant.rest_internal(rho, w, command)
+            f_x, f_u = ((rest_x, rest_u) if not plant.stateful
+                        else plant.full_jacobian(rho, w, internal, command))
             a, _, gain = closed_loop_matrices(f_x, f_u, d_r, d_v, limit)
-            phi_x, phi_u = sub.plant.step_jacobian(rho, w, command)
+            phi_x, phi_u = plant.full_step_jacobian(rho, w, internal, command)
             phi = phi_x + phi_u @ gain
-            stiffness = f_x[:, :, :sub.size] + f_u @ d_r
+            stiffness = rest_x[:, :, :sub.size] + rest_u @ d_r
+            tangent = (plant.rest_internal_jacobian(rho, w, command) @ (limit @ d_r)
+                       if plant.stateful else None)
             for k, b in enumerate(index):
                 _, pos = symmetries(rho[k], stiffness[k])
-                basis = np.vstack([pos, np.zeros_like(pos)])
-                real = float(np.max(np.linalg.eigvals(quotient(a[k], basis)).real))
-                radius = float(np.max(np.abs(np.linalg.eigvals(quotient(phi[k], basis)))))
-                scale = max(1.0, float(np.max(np.abs(np.linalg.eigvals(a[k])))))
+                kept = read_states(f_x[k], phi_x[k], 2 * sub.size)
+                basis = symmetry_basis(pos, None if tangent is None else tangent[k], kept)
+                a_k, phi_k = a[k][np.ix_(kept, kept)], phi[k][np.ix_(kept, kept)]
+                real = float(np.max(np.linalg.eigvals(quotient(a_k, basis)).real))
+                radius = float(np.max(np.abs(np.linalg.eigvals(quotient(phi_k, basis)))))
+                scale = max(1.0, float(np.max(np.abs(np.linalg.eigvals(a_k)))))
                 best_real[b] = min(best_real[b], real)
                 best_radius[b] = min(best_radius[b], radius)
                 calm[b] |= real <= STABILITY_TOL * scale

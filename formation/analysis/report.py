@@ -27,9 +27,11 @@ def linearize_check(loop: ClosedLoop, offsets: np.ndarray, lin: Linearisation,
     from scipy.optimize import linear_sum_assignment
 
     system = nonlinear_system(loop)
-    x0 = loop.pack(offsets, np.zeros_like(offsets))
+    internal = lin.internal_rest if loop.plant.stateful else None
+    x0 = loop.pack(offsets, np.zeros_like(offsets), internal)
     numeric = control.linearize(system, x0, np.zeros(loop.size), eps=eps)
-    theirs = np.linalg.eigvals(np.asarray(numeric.A))
+    kept = np.arange(len(x0)) if lin.kept is None else lin.kept
+    theirs = np.linalg.eigvals(np.asarray(numeric.A)[np.ix_(kept, kept)])
     ours = lin.poles
     cost = np.abs(theirs[:, None] - ours[None, :])
     rows, cols = linear_sum_assignment(cost)

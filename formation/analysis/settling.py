@@ -9,7 +9,9 @@
    deviation from the nearest copy (turned about the leader, relabelled) of
    the equilibrium of the mode active then.
 3. Run the linear closed loop (``control.initial_response``) from that
-   deviation and evaluate the scenario's settling error (the paper's
+   deviation (for stateful dynamics with the internal state's deviation from
+   its rest too: the engine's internal state at that moment, replayed from the
+   recorded commands) and evaluate the scenario's settling error (the paper's
    :func:`~formation.plugins.metrics.formation_velocity_error`) on its
    states: the predicted remaining settling time is the time after which it
    stays below the scenario's tolerance.
@@ -33,6 +35,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation.analysis.closedloop import AnalysisError, ClosedLoop, operating_point
+from formation.analysis.plant import replay_internal
 
 FADE_FRACTION = 0.05
 """The obstacle's influence has faded below this fraction of the acceleration limit (of the
@@ -241,7 +244,12 @@ def predict_settling(scenario, design, equilibrium_of, linearise_fn,
     if lin.verdict == "unstable":
         out.reason = "the linearised loop of the mode at the fade moment is unstable"
         return out
-    x0 = fade_loop.pack(rho - offsets, w)
+    internal = None
+    if fade_loop.plant.stateful:     # the engine's internal state at the fade, replayed
+        internal = replay_internal(model.dynamics, trace.positions, trace.velocities,
+                                   trace.acceleration, dt,
+                                   fade_loop.plant.params_for(1), fade)
+    x0 = lin.state(rho - offsets, w, None if internal is None else internal - lin.internal_rest)
     settling = model.settling
     rate = max(lin.slowest_decay_rate, 1e-6) if np.isfinite(lin.slowest_decay_rate) else 1.0
     e0 = float(settling.error(trace.positions[fade], trace.velocities[fade],
@@ -272,8 +280,8 @@ def predict_settling(scenario, design, equilibrium_of, linearise_fn,
     out.linear_peak_acceleration = float(np.max(np.linalg.norm(
         command.reshape(len(timepts), fade_loop.agents, fade_loop.dim), axis=-1)))
     span = 1.5 * max(out.predicted or 0.0, out.simulated or 0.0) + 20.0
-    out.unsaturated = _unsaturated(fade_loop, rho, w, timepts[timepts <= span], settling, model,
-                                   t_fade, out.tolerance)
+    out.unsaturated = _unsaturated(fade_loop, rho, w, internal, timepts[timepts <= span],
+                                   settling, model, t_fade, out.tolerance)
     if out.predicted is not None and out.simulated:
         out.ratio = out.predicted / out.simulated
     out.curves = {"time": timepts, "linear_error": linear_error, "nonlinear_time": times,
@@ -286,8 +294,10 @@ def predict_settling(scenario, design, equilibrium_of, linearise_fn,
     return out
 
 
-def _unsaturated(loop: ClosedLoop, rho, w, timepts, settling, model, t_fade, tol) -> float | None:
-    """When the unlimited nonlinear closed loop's error stays below ``tol`` (see ``unsaturated``)."""
+def _unsaturated(loop: ClosedLoop, rho, w, internal, timepts, settling, model, t_fade,
+                 tol) -> float | None:
+    """When the unlimited nonlinear closed loop's error stays below ``tol`` (see ``unsaturated``),
+    from ``rho``, ``w`` (A, D) and the dynamics' ``internal`` state (A, K; ``None``: none)."""
     from scipy.integrate import solve_ivp
 
     shape = (1, loop.agents, loop.dim)
@@ -295,11 +305,15 @@ def _unsaturated(loop: ClosedLoop, rho, w, timepts, settling, model, t_fade, tol
     def rhs(t, x):
         r, v = (a.reshape(shape) for a in loop.unpack(x))
         acc = loop.acceleration(r[:, None], v[:, None])[:, 0]
-        return np.concatenate([part.ravel() for part in loop.plant.derivative(r, v, acc)])
+        if internal is None:
+            rates = loop.plant.derivative(r, v, acc)
+        else:
+            rates = loop.plant.full_derivative(r, v, loop.unpack_internal(x)[None], acc)
+        return np.concatenate([part.ravel() for part in rates])
 
     with np.errstate(all="ignore"):
-        sol = solve_ivp(rhs, (0.0, float(timepts[-1])), loop.pack(rho, w), t_eval=timepts,
-                        method="LSODA", rtol=1e-7, atol=1e-9)
+        sol = solve_ivp(rhs, (0.0, float(timepts[-1])), loop.pack(rho, w, internal),
+                        t_eval=timepts, method="LSODA", rtol=1e-7, atol=1e-9)
     if not sol.success or sol.y.shape[1] != len(timepts):
         return None
     r, v = loop.unpack(sol.y.T)
