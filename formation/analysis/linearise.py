@@ -151,6 +151,8 @@ class Linearisation:
         The internal state at the equilibrium (K = 0 for a point mass).
     dropped_internal : list of str
         The internal states left out (nothing reads them).
+    step_matrix : ndarray, shape (S, S)
+        ``Phi``: one held-command engine step of the closed loop, linearised.
     """
 
     a: np.ndarray
@@ -175,6 +177,7 @@ class Linearisation:
     kept: np.ndarray | None = None
     internal_rest: np.ndarray | None = None
     dropped_internal: list = field(default_factory=list)
+    step_matrix: np.ndarray | None = None
 
     @property
     def internal_states(self) -> int:
@@ -346,7 +349,8 @@ def linearise(loop: ClosedLoop, offsets: np.ndarray, numeric: bool | None = None
                          sampled_poles=sampled, dt=loop.model.dt, agents=single.agents,
                          dim=single.dim, state_names=[all_names[k] for k in kept],
                          input_names=single.input_names(), kept=kept,
-                         internal_rest=internal[0], dropped_internal=[all_names[k] for k in dropped])
+                         internal_rest=internal[0], dropped_internal=[all_names[k] for k in dropped],
+                         step_matrix=phi)
 
 
 def nonlinear_system(loop: ClosedLoop, design: int = 0, limited: bool = True):

@@ -98,6 +98,8 @@ class Analysis:
             "jacobian": lin.sources,
             "dynamics": self.dynamics,
             "dynamics_jacobian": lin.dynamics_source,
+            "internal_states": lin.state_names[2 * lin.agents * lin.dim:],
+            "dropped_internal_states": list(lin.dropped_internal),
             "linearize_max_pole_difference": self.linearize_difference,
             "margins": self.margins,
             "predicted_settling_time": None if self.settling is None else self.settling.predicted,
@@ -144,6 +146,11 @@ class Analysis:
                 continue
             rows.append(("", f"{_pole_text(m.pole):>24}  {m.damping:7.4f}  {m.natural_frequency:9.4g}"
                              f"  {m.label}"))
+        if lin.internal_states or lin.dropped_internal:
+            rows.append(("internal state", f"{lin.internal_states} states of {self.dynamics} "
+                                           f"in the linearisation"
+                         + (f"; {len(lin.dropped_internal)} that nothing reads left out"
+                            if lin.dropped_internal else "")))
         rows.append(("jacobian", ", ".join(f"{k}: {v}" for k, v in lin.sources.items())
                      + f"; dynamics {self.dynamics}: {lin.dynamics_source}"))
         if self.linearize_difference is not None:

@@ -206,11 +206,11 @@ def predict_settling(scenario, design, equilibrium_of, linearise_fn,
     passed = passed_mask(model, trace, scenario.candidate_params(x))
     strong = np.flatnonzero(np.any(influence >= threshold, axis=1) | ~passed)
     fade = 0 if len(strong) == 0 else int(strong[-1]) + 1
-    if fade >= len(trace.time):
-        out.reason = "the obstacle's influence never faded within the simulated run"
-        return out
     if quick.failure[0] is not None and stop_step <= fade:
         out.reason = f"the run failed ({quick.failure[0]}) before the obstacle's influence faded"
+        return out
+    if fade >= len(trace.time):
+        out.reason = "the obstacle's influence never faded within the simulated run"
         return out
     t_fade = round(float(trace.time[fade]), 9)
     out.fade_time = t_fade
