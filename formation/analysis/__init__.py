@@ -1,9 +1,14 @@
 """Linearised stability analysis of a scenario's formation controller (python-control).
 
+- :mod:`~formation.analysis.operating`: where the leader is frozen, and
+  :class:`AnalysisError`;
 - :mod:`~formation.analysis.closedloop`: the closed loop in the leader's frame,
   evaluated with the scenario's own term objects (any plug-in works);
 - :mod:`~formation.analysis.plant`: the scenario's own dynamics in that frame,
-  continuous (``Dynamics.derivative``) and sampled (``Dynamics.step``);
+  continuous (``Dynamics.derivative``) and sampled (``Dynamics.step``), with a
+  stateful dynamics' internal state;
+- :mod:`~formation.analysis.internal`: that internal state in the linearised
+  loop (the states nothing reads, the symmetry directions);
 - :mod:`~formation.analysis.equilibrium`: the formation at rest, its
   uniqueness, the closed-form ring radius from the terms' ``ring_acceleration``;
 - :mod:`~formation.analysis.linearise`: the Jacobian (analytic where a term
@@ -18,7 +23,8 @@ python-control and scipy are imported only inside the functions that use them.
 
 from __future__ import annotations
 
-from formation.analysis.closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
+from formation.analysis.closedloop import ClosedLoop
+from formation.analysis.operating import AnalysisError, OperatingPoint, operating_point
 from formation.analysis.equilibrium import EquilibriumResult, equilibrium, ring_balance_radius, ring_radius
 
 __all__ = ["AnalysisError", "ClosedLoop", "OperatingPoint", "operating_point", "EquilibriumResult",

@@ -36,7 +36,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formation.analysis.closedloop import AnalysisError, ClosedLoop, initial_offsets
+from formation.analysis.closedloop import ClosedLoop
+from formation.analysis.operating import AnalysisError, initial_offsets
 from formation.analysis.symmetry import align, shape_signature, symmetries
 
 

@@ -25,7 +25,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from formation.analysis.closedloop import ClosedLoop, initial_offsets, operating_point
+from formation.analysis.closedloop import ClosedLoop
+from formation.analysis.operating import initial_offsets, operating_point
 from formation.analysis.equilibrium import BOUND
 from formation.analysis.internal import read_states, symmetry_basis
 from formation.analysis.symmetry import symmetries

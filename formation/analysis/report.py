@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation.output import format_number
-from formation.analysis.closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
+from formation.analysis.closedloop import ClosedLoop
+from formation.analysis.operating import AnalysisError, OperatingPoint, operating_point
 from formation.analysis.equilibrium import EquilibriumResult, equilibrium, nearest_equilibrium, ring_balance_radius, solve
 from formation.analysis.linearise import Linearisation, linearise, loop_margins, nonlinear_system
 from formation.analysis.settling import SettlingPrediction, predict_settling

@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formation.analysis.closedloop import AnalysisError, ClosedLoop, operating_point
+from formation.analysis.closedloop import ClosedLoop
+from formation.analysis.operating import AnalysisError, operating_point
 from formation.analysis.plant import replay_internal
 
 FADE_FRACTION = 0.05
