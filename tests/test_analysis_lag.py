@@ -142,7 +142,7 @@ def central_differences(function, x0, h=1e-5):
 def test_tau_zero_is_the_double_integrators_analysis(point_mass):
     _, lin = linearised(lag_scenario(0.0))
     # the lag's state is then inert (nothing reads it): left out, not eight spurious zeros
-    assert lin.internal_states == 0 and len(lin.dropped_internal) == 8
+    assert lin.internal_states == [] and len(lin.dropped_internal) == 8
     assert lin.a.shape == point_mass.a.shape == (16, 16)
     assert matched_distance(lin.poles, point_mass.poles) < 1e-9
     assert matched_distance(lin.sampled_poles, point_mass.sampled_poles) < 1e-9
@@ -155,7 +155,7 @@ def test_small_tau_tends_to_the_double_integrator_plus_the_lags_own_poles(point_
     for tau in (1e-2, 1e-3):
         _, lin = linearised(lag_scenario(tau))
         poles = lin.poles
-        assert lin.internal_states == 8 and len(poles) == 24
+        assert len(lin.internal_states) == 8 and len(poles) == 24
         fast = poles[poles.real < -0.5 / tau]
         slow = poles[poles.real >= -0.5 / tau]
         assert len(fast) == 8                           # one per agent and axis, near -1/tau
@@ -173,8 +173,8 @@ def test_small_tau_tends_to_the_double_integrator_plus_the_lags_own_poles(point_
 
 def test_continuous_matrix_is_the_nonlinear_loops_central_differences(lagged):
     scenario, loop, lin = lagged
-    assert lin.internal_states == 8 and lin.dropped_internal == []
-    assert lin.state_names[16:] == [f"z{i}_{k}" for i in range(1, 5) for k in (1, 2)]
+    assert lin.dropped_internal == []
+    assert lin.internal_states == [f"z{i}_{k}" for i in range(1, 5) for k in (1, 2)]
     offsets = equilibrium(loop, starts=2).offsets
     engine = EngineLoop(scenario, FMINCON, loop.point)
     x0 = engine.at_rest(offsets)

@@ -180,9 +180,9 @@ class Linearisation:
     step_matrix: np.ndarray | None = None
 
     @property
-    def internal_states(self) -> int:
-        """How many internal states the linearisation has (0 for a point mass)."""
-        return self.a.shape[0] - 2 * self.agents * self.dim
+    def internal_states(self) -> list[str]:
+        """The names of the internal states in the linearisation (none for a point mass)."""
+        return self.state_names[2 * self.agents * self.dim:]
 
     def state(self, d_rho: np.ndarray, w: np.ndarray, d_internal: np.ndarray | None = None):
         """The linear model's state (S,) of a deviation: ``d_rho``, ``w`` (A, D) and, with

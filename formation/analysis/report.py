@@ -99,7 +99,7 @@ class Analysis:
             "jacobian": lin.sources,
             "dynamics": self.dynamics,
             "dynamics_jacobian": lin.dynamics_source,
-            "internal_states": lin.state_names[2 * lin.agents * lin.dim:],
+            "internal_states": lin.internal_states,
             "dropped_internal_states": list(lin.dropped_internal),
             "linearize_max_pole_difference": self.linearize_difference,
             "margins": self.margins,
@@ -148,7 +148,7 @@ class Analysis:
             rows.append(("", f"{_pole_text(m.pole):>24}  {m.damping:7.4f}  {m.natural_frequency:9.4g}"
                              f"  {m.label}"))
         if lin.internal_states or lin.dropped_internal:
-            rows.append(("internal state", f"{lin.internal_states} states of {self.dynamics} "
+            rows.append(("internal state", f"{len(lin.internal_states)} states of {self.dynamics} "
                                            f"in the linearisation"
                          + (f"; {len(lin.dropped_internal)} that nothing reads left out"
                             if lin.dropped_internal else "")))
