@@ -14,7 +14,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from formation.output import format_number
-from formation.analysis.closedloop import AnalysisError, ClosedLoop, OperatingPoint, operating_point
+from formation.analysis.closedloop import ClosedLoop
+from formation.analysis.operating import AnalysisError, OperatingPoint, operating_point
 from formation.analysis.equilibrium import EquilibriumResult, equilibrium, nearest_equilibrium, ring_balance_radius, solve
 from formation.analysis.linearise import Linearisation, linearise, loop_margins, nonlinear_system
 from formation.analysis.settling import SettlingPrediction, predict_settling
@@ -27,9 +28,11 @@ def linearize_check(loop: ClosedLoop, offsets: np.ndarray, lin: Linearisation,
     from scipy.optimize import linear_sum_assignment
 
     system = nonlinear_system(loop)
-    x0 = loop.pack(offsets, np.zeros_like(offsets))
+    internal = lin.internal_rest if loop.plant.stateful else None
+    x0 = loop.pack(offsets, np.zeros_like(offsets), internal)
     numeric = control.linearize(system, x0, np.zeros(loop.size), eps=eps)
-    theirs = np.linalg.eigvals(np.asarray(numeric.A))
+    kept = np.arange(len(x0)) if lin.kept is None else lin.kept
+    theirs = np.linalg.eigvals(np.asarray(numeric.A)[np.ix_(kept, kept)])
     ours = lin.poles
     cost = np.abs(theirs[:, None] - ours[None, :])
     rows, cols = linear_sum_assignment(cost)
@@ -96,6 +99,8 @@ class Analysis:
             "jacobian": lin.sources,
             "dynamics": self.dynamics,
             "dynamics_jacobian": lin.dynamics_source,
+            "internal_states": lin.internal_states,
+            "dropped_internal_states": list(lin.dropped_internal),
             "linearize_max_pole_difference": self.linearize_difference,
             "margins": self.margins,
             "predicted_settling_time": None if self.settling is None else self.settling.predicted,
@@ -142,6 +147,11 @@ class Analysis:
                 continue
             rows.append(("", f"{_pole_text(m.pole):>24}  {m.damping:7.4f}  {m.natural_frequency:9.4g}"
                              f"  {m.label}"))
+        if lin.internal_states or lin.dropped_internal:
+            rows.append(("internal state", f"{len(lin.internal_states)} states of {self.dynamics} "
+                                           f"in the linearisation"
+                         + (f"; {len(lin.dropped_internal)} that nothing reads left out"
+                            if lin.dropped_internal else "")))
         rows.append(("jacobian", ", ".join(f"{k}: {v}" for k, v in lin.sources.items())
                      + f"; dynamics {self.dynamics}: {lin.dynamics_source}"))
         if self.linearize_difference is not None:
