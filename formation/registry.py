@@ -97,14 +97,72 @@ def _interface(group: str):
 def _not_a_plugin(group: str, obj) -> str | None:
     """Why ``obj``, loaded from an entry point of ``group``, is not a plug-in; ``None`` if it is."""
     base = _interface(group)
-    if base is None or (isinstance(obj, type) and issubclass(obj, base)):
+    if base is None:
         return None
+    if isinstance(obj, type) and issubclass(obj, base):
+        return _outdated(obj, base)
     what = f"class {obj.__module__}.{obj.__qualname__}" if isinstance(obj, type) else repr(obj)
     # the contracts are defined in submodules of formation.interfaces and imported from it
     where = "formation.interfaces" if base.__module__.startswith("formation.interfaces.") \
         else base.__module__
     return (f"TypeError: the entry point gives {what}, which is not a subclass of "
             f"{where}.{base.__qualname__}")
+
+
+def _outdated(cls: type, base: type) -> str | None:
+    """Why ``cls`` was written for another plug-in API (``None``: it fits this one).
+
+    Its declared ``api_version`` may not be newer than this formation's; every contract method
+    it overrides must accept the positional arguments the engine passes (the contract's
+    required parameters), else the message names the contract's signature and the changes
+    since the version it declares.
+    """
+    import inspect
+
+    from formation.interfaces.versions import API_VERSION, changes_since
+
+    declared = getattr(cls, "api_version", None)
+    if declared is not None and (not isinstance(declared, int) or declared > API_VERSION):
+        return (f"TypeError: {cls.__qualname__} declares plug-in api_version {declared!r}; this "
+                f"formation implements API {API_VERSION}: upgrade formation")
+    for name, contract in _contract_methods(cls, base):
+        impl = inspect.getattr_static(cls, name)
+        if not inspect.isfunction(impl) or impl is contract:
+            continue
+        wanted = inspect.signature(contract)
+        required = [p for p in wanted.parameters.values()
+                    if p.kind in (p.POSITIONAL_ONLY, p.POSITIONAL_OR_KEYWORD) and p.default is p.empty]
+        try:
+            inspect.signature(impl).bind(*range(len(required)))
+        except TypeError:
+            owner = next(k for k in cls.__mro__ if name in k.__dict__ and k.__dict__[name] is contract)
+            changed = changes_since(declared if declared is not None else 1, f"{owner.__name__}.{name}")
+            return (f"TypeError: {cls.__qualname__}.{name}{_plain(inspect.signature(impl))} cannot "
+                    f"take the contract's {owner.__name__}.{name}{_plain(wanted)} (plug-in API "
+                    f"{API_VERSION}"
+                    + (f"; {'; '.join(changed)}" if changed else "") + "): see the CHANGELOG")
+    return None
+
+
+def _plain(signature) -> str:
+    """``(self, positions, t, params)``: a signature without annotations or defaults."""
+    return "(" + ", ".join(p.name for p in signature.parameters.values()) + ")"
+
+
+def _contract_methods(cls: type, base: type):
+    """``(name, contract function)`` of every public method the contracts define for ``cls``:
+    for each name, the definition in the most specific contract class of its MRO."""
+    seen = set()
+    for klass in cls.__mro__:
+        if not klass.__module__.startswith(("formation.interfaces", "formation.optimiser")):
+            continue
+        for name, value in vars(klass).items():
+            if name.startswith("_") or name in seen or not callable(value) or isinstance(value, type):
+                continue
+            if isinstance(value, (staticmethod, classmethod, property)):
+                continue
+            seen.add(name)
+            yield name, value
 
 
 class Registry:

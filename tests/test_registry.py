@@ -312,3 +312,59 @@ def test_formation_plugins_name_shows_one_with_units(third_parties):
     broken = run_cli("plugins", "shaky", path=third_parties)
     assert broken.returncode == 0
     assert "from shaky-formation" in broken.stdout and "BROKEN: ModuleNotFoundError" in broken.stdout
+
+
+# -- the plug-in API's version (issue 27) ----------------------------------------------------
+def _obstacle_class(**body):
+    from formation.interfaces import Obstacle
+
+    return type("Stranger", (Obstacle,), {"radius": 1.0, "__module__": "stranger.obstacles", **body})
+
+
+def test_an_obstacle_written_for_the_old_measure_is_refused_at_load_naming_what_changed():
+    from formation.registry import _not_a_plugin
+
+    old = _obstacle_class(measure=lambda self, positions: positions)
+    message = _not_a_plugin("obstacles", old)
+    assert message.startswith("TypeError: Stranger.measure(self, positions) cannot take the contract's")
+    assert "Obstacle.measure(self, positions, t, params)" in message
+    assert "API 2: measure(positions, t, params): the time and the obstacle's tunables" in message
+
+
+def test_a_plugin_declaring_a_newer_api_is_told_to_upgrade():
+    from formation.interfaces import API_VERSION
+    from formation.registry import _not_a_plugin
+
+    future = _obstacle_class(api_version=API_VERSION + 1,
+                             measure=lambda self, positions, t, params: None)
+    assert _not_a_plugin("obstacles", future) == (
+        f"TypeError: Stranger declares plug-in api_version {API_VERSION + 1}; this formation "
+        f"implements API {API_VERSION}: upgrade formation")
+
+
+def test_every_builtin_fits_the_current_api():
+    from formation.registry import GROUPS, _not_a_plugin, registry
+
+    for group in GROUPS:
+        for entry in registry().entries(group):
+            if entry.distribution == "formation-toolkit":
+                assert _not_a_plugin(group, entry.load()) is None, entry.name
+
+
+def test_an_outdated_plugin_is_one_line_at_validate_time(tmp_path):
+    from formation.registry import Entry, Registry, _not_a_plugin
+
+    old = _obstacle_class(measure=lambda self, positions: positions)
+    entry = Entry("obstacles", "stranger", "stranger.obstacles:Stranger", "stranger-dist")
+
+    class _Point:
+        def load(self):
+            return old
+
+    entry._entry_point = _Point()
+    with pytest.raises(Exception) as caught:
+        entry.load()
+    text = str(caught.value)
+    assert "\n" not in text and "from distribution 'stranger-dist' failed to load" in text
+    assert "Obstacle.measure(self, positions, t, params)" in text
+    assert _not_a_plugin("obstacles", old) in text
