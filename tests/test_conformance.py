@@ -35,7 +35,8 @@ def _param(group, name):
 
 @pytest.mark.parametrize("group, name", [_param(g, n) for g, n in PLUGINS if g != kit.FILTERS])
 def test_registered_plugin_conforms(group, name):
-    reports = kit.check_registered(group, name)
+    # the kernel comparisons of each built-in are tests/test_kernel_conformance.py's
+    reports = kit.check_registered(group, name, kernels=False)
     report = reports[(group, name)]
     assert report.checks and report.configurations
 

@@ -210,3 +210,13 @@ def test_derived_reads_follow_the_loop():
     assert np.isnan(closest_pair_distance(np.array([[np.nan, 0.0], [1.0, 1.0], [5.0, 5.0]])))
     assert min_clearance(np.zeros((0, 4)), np.zeros(0)) == np.inf
     assert min_clearance(np.array([[5.0, 7.0], [4.0, 9.0]]), np.array([2.0, 3.0])) == 1.0
+
+
+def test_check_plugin_runs_the_kernel_checks_of_a_class_that_declares_kernels():
+    """A kernel that computes another thing than its numpy method fails check_plugin itself,
+    not only check_plugin_kernels (issue 27)."""
+    with pytest.raises(AssertionError, match="accelerate"):
+        kit.check_plugin(FlatMatch, dims=(3,))
+    report = kit.check_plugin(LeaderVelocityMatch)
+    assert report.kernels is not None and report.kernels.checks
+    assert report.checks[-1].startswith("kernels: ")

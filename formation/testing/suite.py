@@ -23,7 +23,7 @@ class ComponentChecker(StatelessChecks, MotionChecks, StatefulChecks, Checker):
 
 def check_plugin(cls: type, group: str | None = None, params: Mapping | Sequence[Mapping] | None = None,
                  *, seed: int = 0, dims: Sequence[int] | None = None, scenario=None,
-                 budget: int = BUDGET) -> ConformanceReport:
+                 budget: int = BUDGET, kernels: bool = True) -> ConformanceReport:
     """Run the conformance suite on one plug-in class.
 
     Parameters
@@ -49,6 +49,11 @@ def check_plugin(cls: type, group: str | None = None, params: Mapping | Sequence
         problem (keep its horizon short).
     budget : int
         Optimisers only: evaluations per run.
+    kernels : bool
+        When the class declares ``kernels``, also run
+        :func:`~formation.testing.check_plugin_kernels` on the same configurations (its
+        report is ``report.kernels``), so a kernel that computes another thing than the numpy
+        method fails here. ``False`` leaves them to a separate ``check_plugin_kernels``.
 
     Returns
     -------
@@ -78,6 +83,11 @@ def check_plugin(cls: type, group: str | None = None, params: Mapping | Sequence
         checker.round_trip()
         checker.bad_params()
         checker.run(tuple(dims) if dims is not None else dims_of(cls, kwargs))
+    if kernels and getattr(cls, "kernels", None) is not None:
+        from formation.testing.kernels import check_plugin_kernels
+
+        report.kernels = check_plugin_kernels(cls, group, params, dims=dims)
+        report.checks.append(f"kernels: {len(report.kernels.checks)} comparisons with numpy")
     return report
 
 
@@ -116,8 +126,10 @@ def registered_plugins(group: str | None = None, registry=None,
 
 
 def check_registered(group: str | None = None, name: str | None = None, *, registry=None,
-                     seed: int = 0, exclude: Iterable[str] = ("optimisers",)) -> dict:
-    """Run :func:`check_plugin` on every registered plug-in (of ``group``, or named ``name``).
+                     seed: int = 0, exclude: Iterable[str] = ("optimisers",),
+                     kernels: bool = True) -> dict:
+    """Run :func:`check_plugin` on every registered plug-in (of ``group``, or named ``name``);
+    ``kernels`` as for :func:`check_plugin`.
 
     Each is checked with its class's ``conformance_params``. A plug-in that
     fails to load counts as failing. Every plug-in is checked even when an
@@ -144,7 +156,7 @@ def check_registered(group: str | None = None, name: str | None = None, *, regis
     for g, n in targets:
         entry = entries[(g, n)]
         try:
-            reports[(g, n)] = check_plugin(registry.get(g, n), g, seed=seed)
+            reports[(g, n)] = check_plugin(registry.get(g, n), g, seed=seed, kernels=kernels)
         except (AssertionError, PluginError) as exc:
             failures.append(f"{g}:{n} (distribution {entry.distribution!r}, {entry.value}): {exc}")
     if failures:
