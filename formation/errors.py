@@ -98,6 +98,54 @@ def name_distribution(group: str, plugin: str) -> str:
     return UNREGISTERED if namer is None else namer(group, plugin)
 
 
+class AnimationError(FormationError):
+    """The animation cannot be written (unknown format, ffmpeg missing)."""
+
+
+class DesignTypeError(DesignError, FormationTypeError):
+    """A design that is not an array of real numbers."""
+
+
+class MetricNameError(FormationError, ValueError):
+    """A metric name (or alias) that the scenario does not compute."""
+
+
+class RobustError(FormationError, ValueError):
+    """A robust option or section is invalid, or the scenario has no uncertainty."""
+
+
+class ExtremesError(FormationError):
+    """Start designs or extreme searches a study cannot use (``--init-from``, ``--extreme-share``)."""
+
+
+class ParetoError(FormationError):
+    """Objectives that the scenario does not compute, or too few of them."""
+
+
+class RefinementError(FormationError):
+    """A refinement a study cannot use (``--refine-share``)."""
+
+
+class ReportError(FormationError):
+    """The directory is not a run directory formation wrote."""
+
+
+class RunError(FormationError, ValueError):
+    """A directory that is not a run directory, or whose files cannot be read."""
+
+
+class StudyError(FormationError, ValueError):
+    """A run directory holds a different run, is in use, or its records cannot be read."""
+
+
+class AnalysisError(FormationError):
+    """The analysis cannot be done: no equilibrium, a bad option, an unusable scenario."""
+
+
+class ExecutorError(FormationError, ValueError):
+    """An executor cannot be set up (a bad --workers or --scheduler, Dask missing)."""
+
+
 class PluginFailure(FormationError, RuntimeError):
     """A plug-in raised, or returned an array of the wrong shape, while simulating.
 
@@ -132,6 +180,16 @@ class PluginFailure(FormationError, RuntimeError):
 
 
 SIGNAL_NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
+
+
+class BudgetExhausted(Exception):
+    """Raised by a problem's ``evaluate`` once the evaluation budget is spent (a signal between
+    the problem and the optimiser that drives it, not an error: not a FormationError)."""
+
+
+class NoKernel(Exception):
+    """A component (or one of its options) that has no kernel; the message says which (raised
+    by ``kernel_pack`` and the kernel resolution: the model then runs on numpy)."""
 
 
 class StudyInterrupted(BaseException):

@@ -33,12 +33,9 @@ from typing import ClassVar, Protocol, runtime_checkable
 
 import numpy as np
 
+from formation.errors import BudgetExhausted
 from formation.interfaces import Component
 from formation.params import Param
-
-
-class BudgetExhausted(Exception):
-    """Raised by a problem's ``evaluate`` once the evaluation budget is spent."""
 
 
 @dataclass

@@ -328,3 +328,32 @@ def test_the_old_compiled_path_still_imports_with_a_warning():
     assert any(issubclass(w.category, DeprecationWarning) and "formation.engine.fast" in str(w.message)
                for w in caught)
     assert old.supports is moved.supports and old.unsupported is moved.unsupported
+
+
+def test_every_exception_is_defined_in_errors_and_exported():
+    """One hierarchy in one module (issue 27): a class deriving from an exception is defined in
+    formation/errors.py (the modules that raise it import it from there), and formation
+    exports it."""
+    import inspect
+
+    import formation
+    import formation.errors as errors
+
+    outside = []
+    for module, path in MODULES.items():
+        if not module.startswith("formation.") or module.startswith(("formation.plugins",
+                                                                     "formation.cli")):
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in tree.body:
+            if isinstance(node, ast.ClassDef) and module != "formation.errors" and \
+                    not node.name.startswith("_") and any(
+                    isinstance(b, ast.Name) and b.id.endswith(("Error", "Exception", "Exhausted",
+                                                               "Interrupted", "Failure"))
+                    for b in node.bases):
+                outside.append(f"{module}.{node.name}")
+    assert not outside, "exceptions defined outside formation/errors.py: " + ", ".join(outside)
+    defined = [name for name, value in vars(errors).items()
+               if inspect.isclass(value) and issubclass(value, BaseException)
+               and value.__module__ == "formation.errors"]
+    assert set(defined) <= set(formation.__all__), set(defined) - set(formation.__all__)

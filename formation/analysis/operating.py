@@ -13,11 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formation.errors import FormationError
-
-
-class AnalysisError(FormationError):
-    """The analysis cannot be done: no equilibrium, a bad option, an unusable scenario."""
+from formation.errors import AnalysisError
 
 
 def mode_index(scenario, mode: str | None) -> int:

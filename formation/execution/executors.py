@@ -34,13 +34,9 @@ from typing import Any
 import numpy as np
 
 from formation.engine.numpy_engine import Outcome
-from formation.errors import FormationError
+from formation.errors import ExecutorError
 
 DASK_HINT = 'the Dask backend needs dask.distributed: pip install "formation-toolkit[dask]"'
-
-
-class ExecutorError(FormationError, ValueError):
-    """An executor cannot be set up (a bad --workers or --scheduler, Dask missing)."""
 
 
 @dataclass

@@ -23,16 +23,12 @@ import tempfile
 from pathlib import Path
 from typing import Sequence
 
-from formation.errors import FormationError
+from formation.errors import AnimationError
 from formation.output import destination
 from formation.figures.canvas import (LEADER_COLOR, agent_style, design_color, new_figure, obstacle_center,
                      obstacle_radius, settling_parameter)
 
 FORMATS = (".gif", ".mp4")
-
-
-class AnimationError(FormationError):
-    """The animation cannot be written (unknown format, ffmpeg missing)."""
 
 
 def check_output(path: Path) -> str:

@@ -45,6 +45,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from formation.errors import NoKernel
+
 __all__ = ["Layout", "Packed", "NoKernel", "READS", "kernel", "TermKernels", "DynamicsKernels",
            "FilterKernels", "ScheduleKernels", "LeaderKernels", "ObstacleKernels", "LimitsKernels",
            "CheckKernels", "MetricKernels", "SettlingKernels", "resolve"]
@@ -82,10 +84,6 @@ class Packed:
     def __post_init__(self):
         self.data = np.ascontiguousarray(np.asarray(self.data, dtype=np.float64).reshape(-1))
         self.state, self.scratch = int(self.state), int(self.scratch)
-
-
-class NoKernel(Exception):
-    """A component (or one of its options) that has no kernel; the message says which."""
 
 
 #: what a kernel may read, by name (the names of :class:`formation.interfaces.StepContext`),

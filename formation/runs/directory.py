@@ -25,7 +25,7 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
-from formation.errors import FormationError
+from formation.errors import StudyError
 
 KINDS = ("optimize", "compare", "pareto")
 """The commands that own run directories; each writes into a directory of its own kind only."""
@@ -33,10 +33,6 @@ KINDS = ("optimize", "compare", "pareto")
 LOCK_NAME = ".lock"
 IDENTITY_NAME = "run.json"
 SCENARIO_NAME = "scenario.yaml"
-
-
-class StudyError(FormationError, ValueError):
-    """A run directory holds a different run, is in use, or its records cannot be read."""
 
 
 INPUT_FILES = "input_files"

@@ -20,11 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from formation.errors import FormationError, RunFileError
-
-
-class RunError(FormationError, ValueError):
-    """A directory that is not a run directory, or whose files cannot be read."""
+from formation.errors import RunError, RunFileError
 
 
 @dataclass

@@ -22,16 +22,12 @@ import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from formation.errors import FormationError, RunFileError
+from formation.errors import ReportError, RunFileError
 from formation.runs.files import entries, read_bytes, read_json, read_text, regular
 
 KINDS = {"simulate.json": "simulate (several designs)", "compare.json": "compare",
          "reproduce.json": "reproduce", "pareto.json": "pareto"}
 """Marker file -> kind of run directory (checked in this order, then optimize and simulate)."""
-
-
-class ReportError(FormationError):
-    """The directory is not a run directory formation wrote."""
 
 
 @dataclass

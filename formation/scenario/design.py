@@ -16,12 +16,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation.errors import DesignError, FormationTypeError
+from formation.errors import DesignError, DesignTypeError
 from formation.params import Param
-
-
-class DesignTypeError(DesignError, FormationTypeError):
-    """A design that is not an array of real numbers."""
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ names are accepted and turned into the result name:
 
 from __future__ import annotations
 
-from formation.errors import FormationError
+from formation.errors import MetricNameError
 
 ALIASES = {
     "obstacle_clearance": "min_obstacle_distance",
@@ -74,10 +74,6 @@ def unknown(name: str, known) -> str:
     aliases = [alias for alias, target in ALIASES.items() if target in known]
     return (f"unknown metric {name!r}{suggest(name, known + aliases)}; "
             f"this scenario computes: {', '.join(known)}")
-
-
-class MetricNameError(FormationError, ValueError):
-    """A metric name (or alias) that the scenario does not compute."""
 
 
 def resolve_metric(scenario, name: str, option: str = "--metric", error=MetricNameError) -> str:

@@ -19,15 +19,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formation.errors import FormationError
+from formation.errors import RobustError
 
 STATISTICS = ("worst", "mean", "quantile", "cvar")
 NEVER_SETTLED = "never settled"
 CONFIDENCE = 0.95
-
-
-class RobustError(FormationError, ValueError):
-    """A robust option or section is invalid, or the scenario has no uncertainty."""
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import inspect
-from typing import Mapping
+from typing import Iterable, Mapping
 
 from formation.interfaces import SettlingMetric
 from formation.params import Param
@@ -152,3 +152,28 @@ def dims_of(cls: type, kwargs: Mapping) -> tuple[int, ...]:
         elif p.kind == "vectors" and isinstance(value, (list, tuple)):
             lengths.update(len(v) for v in value if isinstance(v, (list, tuple)))
     return tuple(d for d in DIMS if d in lengths) or DIMS
+
+
+def registered_plugins(group: str | None = None, registry=None,
+                       exclude: Iterable[str] = ("optimisers",)) -> list[tuple[str, str]]:
+    """``(group, name)`` of every registered plug-in (of ``group``; groups in ``exclude`` left out).
+
+    Parameters
+    ----------
+    group : str, optional
+        One group; all groups (less ``exclude``) when omitted.
+    registry : formation.registry.Registry, optional
+        Defaults to the process-wide registry.
+    exclude : iterable of str
+        Groups to leave out when ``group`` is omitted; by default the
+        optimisers, whose checks run optimisations (``exclude=()`` includes
+        them, ``group="optimisers"`` checks only them).
+    """
+    registry = registry or default_registry()
+    if group is not None:
+        groups = [group]
+    else:
+        from formation.registry import GROUPS
+
+        groups = [g for g in GROUPS if g not in set(exclude)]
+    return [(g, name) for g in groups for name in registry.names(g)]

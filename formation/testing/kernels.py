@@ -215,7 +215,7 @@ def check_plugin_kernels(cls: type, group: str | None = None,
 
 def registered_kernel_plugins(group: str | None = None, registry=None) -> list[tuple[str, str]]:
     """(group, name) of every registered plug-in of a kernel-checked group that declares kernels."""
-    from formation.testing.suite import registered_plugins
+    from formation.testing.classes import registered_plugins
 
     registry = registry or default_registry()
     groups = [group] if group is not None else list(KERNEL_GROUPS)

@@ -8,7 +8,8 @@ import numpy as np
 
 from formation.errors import PluginError
 from formation.testing.checker import Checker
-from formation.testing.classes import check_class, configurations, default_registry, dims_of, resolve_group
+from formation.testing.classes import (check_class, configurations, default_registry, dims_of,
+                                       registered_plugins, resolve_group)
 from formation.testing.config import OPTIMISERS
 from formation.testing.motion import MotionChecks
 from formation.testing.optimisers import BUDGET, OptimiserChecks
@@ -98,31 +99,6 @@ def check_optimiser(cls: type, params: Mapping | Sequence[Mapping] | None = None
     See :mod:`formation.testing.optimisers` for what a run must satisfy.
     """
     return check_plugin(cls, OPTIMISERS, params, seed=seed, scenario=scenario, budget=budget)
-
-
-def registered_plugins(group: str | None = None, registry=None,
-                       exclude: Iterable[str] = ("optimisers",)) -> list[tuple[str, str]]:
-    """``(group, name)`` of every registered plug-in (of ``group``; groups in ``exclude`` left out).
-
-    Parameters
-    ----------
-    group : str, optional
-        One group; all groups (less ``exclude``) when omitted.
-    registry : formation.registry.Registry, optional
-        Defaults to the process-wide registry.
-    exclude : iterable of str
-        Groups to leave out when ``group`` is omitted; by default the
-        optimisers, whose checks run optimisations (``exclude=()`` includes
-        them, ``group="optimisers"`` checks only them).
-    """
-    registry = registry or default_registry()
-    if group is not None:
-        groups = [group]
-    else:
-        from formation.registry import GROUPS
-
-        groups = [g for g in GROUPS if g not in set(exclude)]
-    return [(g, name) for g in groups for name in registry.names(g)]
 
 
 def check_registered(group: str | None = None, name: str | None = None, *, registry=None,

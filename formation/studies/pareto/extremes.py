@@ -24,12 +24,8 @@ from pathlib import Path
 
 import numpy as np
 
-from formation.errors import FormationError
+from formation.errors import ExtremesError
 from formation.studies.problem import Best, BudgetExhausted, Evaluation
-
-
-class ExtremesError(FormationError):
-    """Start designs or extreme searches a study cannot use (``--init-from``, ``--extreme-share``)."""
 
 
 def default_shares(n_objectives: int) -> tuple:

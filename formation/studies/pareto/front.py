@@ -22,16 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation.errors import FormationError
+from formation.errors import ParetoError
 from formation.scenario.metric_names import ALIASES  # noqa: F401 - the aliases' one home; kept importable from here
 from formation.studies.pareto.extremes import ExtremeSearch
 from formation.studies.pareto.refine import Refinement
 from formation.studies.pareto.dominance import as_minimised, default_reference_point, hypervolume, knee_point, non_dominated
 from formation.studies.problem import BudgetExhausted, Evaluation, Problem
-
-class ParetoError(FormationError):
-    """Objectives that the scenario does not compute, or too few of them."""
-
 
 def resolve_metric(scenario, name: str, option: str = "--objectives") -> str:
     """The result name of metric ``name`` (an alias allowed, :mod:`formation.scenario.metric_names`)."""

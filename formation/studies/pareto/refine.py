@@ -19,14 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation.errors import FormationError
+from formation.errors import RefinementError
 
 SEED_OFFSET = 1000
 """The refinement's generator is seeded with ``seed + SEED_OFFSET``, a stream apart from NSGA's."""
-
-
-class RefinementError(FormationError):
-    """A refinement a study cannot use (``--refine-share``)."""
 
 
 @dataclass(frozen=True)
