@@ -114,6 +114,13 @@ class Scenario:
         """The scenario as plain data: a deep copy, so editing it leaves the scenario as it is."""
         return copy.deepcopy(self._tree)
 
+    @property
+    def input_files(self) -> dict[str, str]:
+        """``{path: SHA-256 of its text}`` of every file the scenario read besides itself (an
+        uncertainty ``samples_file``): part of a run's identity, so a resume on changed
+        contents is refused."""
+        return dict(self.uncertainty.files) if self.uncertainty is not None else {}
+
     def with_overrides(self, overrides) -> Scenario:
         """A new scenario: this one's tree with ``overrides`` applied, validated and built again.
 
@@ -255,6 +262,17 @@ def resolve(path_or_name: str | Path) -> tuple[str, str]:
     raise ScenarioError(f"no such file, and no bundled scenario of that name"
                         f"{suggest(name, bundled_names())}; bundled: {', '.join(bundled_names())}",
                         source=str(path_or_name))
+
+
+def require_scenario(scenario, where: str = "scenario") -> Scenario:
+    """``scenario`` itself if it is a :class:`Scenario`; a name or path is loaded; anything else
+    is one :class:`~formation.errors.FormationTypeError` saying what is expected."""
+    if isinstance(scenario, Scenario):
+        return scenario
+    if isinstance(scenario, (str, os.PathLike)):
+        return load_scenario(scenario)
+    raise FormationTypeError(f"{where}: expected a Scenario (formation.load_scenario), a bundled "
+                             f"scenario's name or a YAML file's path, got {type(scenario).__name__}")
 
 
 def load_scenario(path, overrides=None) -> Scenario:

@@ -38,8 +38,11 @@ def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, 
         each method's best-so-far arrays per seed.
     """
     from formation.registry import registry
-    from formation.runs.directory import claim
+    from formation.runs.directory import claim, with_inputs
+    from formation.scenario.loading import require_scenario
     from formation.studies.optimisation_run import run_study
+
+    scenario = require_scenario(scenario)
 
     methods = list(methods)
     options = {name: dict(values) for name, values in (options or {}).items()}
@@ -51,7 +54,7 @@ def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, 
                 "prefilter": prefilter, "objective": spec.identity()}
     if any(options.values()):  # absent otherwise: earlier run directories stay resumable
         identity["options"] = options
-    with claim(out, "compare", identity, scenario.tree):
+    with claim(out, "compare", with_inputs(identity, scenario), scenario.tree):
         table, histories = _compare_runs(scenario, methods, budget, seeds, spec, prefilter,
                                          executor, out, progress, run_study, options)
     document = {"scenario": scenario.name, "budget": budget, "seeds": seeds, "methods": table,
