@@ -28,7 +28,7 @@ _EXPORTS = {
     "RobustResult": "formation.robust.evaluation",
     "RobustSpec": "formation.robust.evaluation",
     "Statistic": "formation.robust.evaluation",
-    "parse_statistic": "formation.robust.evaluation",
+    "parse_statistic": "formation.scenario.robust_spec",
     "make_executor": "formation.execution.executors",
     "optimize": "formation.studies.optimize",
     "compare": "formation.studies.compare",

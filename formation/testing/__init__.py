@@ -136,8 +136,8 @@ have D = 2 or 3 components is checked in D dimensions only (give one
 configuration per dimension); per-agent parameters must be sized for A = 4
 agents.
 
-Modules
--------
+The modules
+-----------
 ``suite`` (the entry points), ``classes`` (class-level rules), ``checker``
 (messages, construction, parameters), ``stateless`` (pure batched methods:
 terms, checks), ``motion`` (dynamics, limits, obstacles, leaders),
