@@ -52,7 +52,7 @@ plugins:
             show_source: false
             show_root_heading: true
             show_root_full_path: true
-            show_if_no_docstring: false
+            show_if_no_docstring: true
             members_order: source
             heading_level: 2
             merge_init_into_class: true
