@@ -50,3 +50,18 @@ def reference_alone(paper, references):
 def base_path() -> Path:
     """A small valid scenario (30 s horizon) that the bad_*.yaml files break."""
     return DATA / "base.yaml"
+
+
+SLOW_LIST = Path(__file__).parent / "slow_tests.txt"
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark ``slow`` the tests listed in tests/slow_tests.txt (measured by
+    scripts/slow_tests.py), so that ``pytest -m "not slow"`` is the fast subset."""
+    if not SLOW_LIST.exists():
+        return
+    slow = {line.strip() for line in SLOW_LIST.read_text().splitlines()
+            if line.strip() and not line.startswith("#")}
+    for item in items:
+        if item.nodeid in slow:
+            item.add_marker(pytest.mark.slow)
