@@ -32,6 +32,8 @@ _EXPORTS = {
     "make_executor": "formation.execution.executors",
     "optimize": "formation.studies.optimize",
     "compare": "formation.studies.compare",
+    "CompareResult": "formation.studies.results",
+    "ParetoResult": "formation.studies.results",
     "open_run": "formation.runs.reader",
     "pareto": "formation.studies.pareto.study",
     "analyze": "formation.studies.stability",

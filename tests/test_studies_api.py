@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 import formation
 from cli_runner import run
@@ -89,3 +90,23 @@ def test_analyze_from_python_equals_the_cli(tmp_path):
     assert json.loads(out) == json.loads(to_json(analysis.document))   # strict JSON: nan -> null
     written = formation.analyze(scenario, fmincon, settling=False, out=tmp_path / "a")
     assert formation.open_run(tmp_path / "a").result == json.loads(to_json(written.document))
+
+
+def test_compare_and_pareto_return_documented_result_objects(tmp_path):
+    """Issue 27: one API. compare and pareto return result objects (still the dicts their JSON
+    is) with attribute access, the run directory and plain-data / table views."""
+    scenario = formation.load_scenario("paper", overrides={"time.horizon": 60.0})
+    result = formation.compare(scenario, ["random-search"], budget=4, seeds=1,
+                               out=tmp_path / "compare", options={"random-search": {"batch": 4}})
+    assert isinstance(result, formation.CompareResult) and isinstance(result, dict)
+    assert result.methods is result["methods"] and result.out == tmp_path / "compare"
+    plain = result.to_dict()
+    assert "histories" not in plain and plain["methods"][0]["method"] == "random-search"
+    assert json.loads((tmp_path / "compare" / "compare.json").read_text()) == plain
+    with pytest.raises(AttributeError, match="CompareResult has no attribute 'nope'; its entries"):
+        result.nope
+    front = formation.pareto(scenario, ["settling_time", "min_obstacle_distance"], budget=8,
+                             pop_size=4, extremes="none")
+    assert isinstance(front, formation.ParetoResult) and front.out is None
+    rows = front.rows()
+    assert len(rows) == len(front.front) and set(rows[0]) >= {"settling_time", "x1", "x6"}

@@ -15,7 +15,7 @@ from formation.studies.optimize import robust_objective
 
 def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, draws=None,
             draw_seed=None, max_failure_rate=None, prefilter: str = "none", executor=None,
-            out=None, progress=None, options: dict | None = None, tie_break=None) -> dict:
+            out=None, progress=None, options: dict | None = None, tie_break=None):
     """Every method on the same budget and seeds 0 .. seeds-1 (``formation compare --json``).
 
     Parameters
@@ -31,8 +31,8 @@ def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, 
 
     Returns
     -------
-    dict
-        ``{"scenario", "budget", "seeds", "methods": [row per method]}``; each
+    CompareResult
+        A dict ``{"scenario", "budget", "seeds", "methods": [row per method]}``; each
         row has best / median / worst, feasible count, evaluations, wall time,
         per-seed values and the best design. ``histories`` (not JSON) holds
         each method's best-so-far arrays per seed.
@@ -41,6 +41,7 @@ def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, 
     from formation.runs.directory import claim, with_inputs
     from formation.scenario.loading import require_scenario
     from formation.studies.optimisation_run import run_study
+    from formation.studies.results import CompareResult
 
     scenario = require_scenario(scenario)
 
@@ -66,7 +67,7 @@ def compare(scenario, methods, budget: int = 2000, seeds: int = 3, robust=None, 
 
         write_json(out / "compare.json", document)
         write_compare_figures(out, scenario, histories, table)
-    return {**document, "histories": histories}
+    return CompareResult({**document, "histories": histories}, out)
 
 
 def _compare_runs(scenario, methods, budget, seeds, spec, prefilter, executor, out, progress,

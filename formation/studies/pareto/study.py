@@ -77,13 +77,16 @@ def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds
 
     Returns
     -------
-    dict
+    ParetoResult
+        The study's document (a dict, as ``--json`` prints it) with attribute access, ``out``,
+        ``to_dict()`` and ``to_frame()`` (one row per front point).
     """
     from formation.scenario.loading import require_scenario
     from formation.studies.pareto.front import resolve_objectives
     from formation.studies.pareto.extremes import ExtremeSearch, default_shares, designs_from_runs
     from formation.studies.pareto.refine import Refinement
     from formation.studies.optimize import robust_objective
+    from formation.studies.results import ParetoResult
 
     scenario = require_scenario(scenario)
     names = list(objectives) if objectives else list(scenario.objective.objectives)
@@ -110,10 +113,12 @@ def pareto(scenario, objectives=None, budget: int = 10_000, seed: int = 0, seeds
     out = None if out is None else Path(out)
     listeners = [progress] if progress is not None else []
     if seeds == 1:
-        return run_one(scenario, metrics, budget, seed, pop_size, floors, listeners, out, marks,
-                       reference_point, executor=executor, **study)
-    return run_many(scenario, metrics, budget, range(seed, seed + seeds), pop_size, floors,
-                    listeners, out, marks, reference_point, executor=executor, **study)
+        report = run_one(scenario, metrics, budget, seed, pop_size, floors, listeners, out, marks,
+                         reference_point, executor=executor, **study)
+    else:
+        report = run_many(scenario, metrics, budget, range(seed, seed + seeds), pop_size, floors,
+                          listeners, out, marks, reference_point, executor=executor, **study)
+    return ParetoResult(report, out)
 
 
 def parse_constraints(items, scenario):
