@@ -4,6 +4,7 @@ Modules
 -------
 ``data``          what a run takes and gives: ``Model``, ``CandidateParams``, ``Outcome``, ``Trace``
 ``numpy_engine``  the batched numpy step loop (``run``), the reference every backend matches
+``stepper``       the numpy engine's controller stepped by an outside plant (``ControllerStepper``)
 ``backends``      which of numpy and compiled runs a model (``choose``)
 ``fast``          the compiled backend: a numba loop generated per composition
 
