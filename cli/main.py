@@ -28,6 +28,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "plot": ("formation.cli.plot:plot", "Figures from a scenario: the potential field."),
     "report": ("formation.cli.report:report", "One self-contained HTML page for a run directory."),
     "evaluate": ("formation.cli.evaluate:evaluate", "A design over the scenario's uncertainty draws."),
+    "fly": ("formation.cli.fly:fly", "Fly a design on RotorPy multirotors, beside the point mass."),
 }
 """Command name -> (``module:function`` of the click command, short help)."""
 

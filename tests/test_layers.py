@@ -38,7 +38,7 @@ LAYERS: list[tuple[str, tuple[str, ...]]] = [
     ("registry", ("registry",)),
     ("scenario", ("scenario",)),
     ("execution", ("execution",)),
-    ("api", ("api", "robust", "studies", "runs", "analysis", "figures", "testing", "__init__")),
+    ("api", ("api", "robust", "studies", "runs", "analysis", "figures", "testing", "flight", "__init__")),
     ("plugins", ("plugins",)),
     ("cli", ("cli",)),
 ]
@@ -48,7 +48,7 @@ CONTRACTS = ("formation.interfaces", "formation.params", "formation.optimiser", 
              "formation.errors")
 
 #: The command line's shared helpers (``formation.cli.<name>``): any command may import them.
-CLI_SHARED = ("common", "progress", "validation")
+CLI_SHARED = ("common", "progress", "validation", "run_files")
 
 #: Modules that are part of one command (``module -> command module``), not commands themselves.
 CLI_PARTS = {"plugins_json": "plugins_cmd"}

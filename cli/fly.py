@@ -1,0 +1,128 @@
+"""``formation fly``: fly a design on RotorPy multirotors and report it beside the point mass."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+from formation.cli.common import (NumberList, echo_json, echo_table, format_number, load,
+                                  scenario_argument, set_option)
+
+HEADLINE = ("settling_time", "min_agent_distance", "min_obstacle_distance", "saturated_steps")
+"""Metrics reported first, flown beside point mass, in this order."""
+
+
+def _wind(ctx, param, value: str):
+    from formation.flight.wind import parse_wind
+
+    try:
+        return parse_wind(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), ctx, param) from None
+
+
+@click.command()
+@scenario_argument
+@click.option("--design", type=NumberList(), default=None,
+              help="Raw design vector, comma-separated (default: the scenario's initial point).")
+@click.option("--vehicle", type=click.Choice(["crazyflie", "hummingbird"]), default="hummingbird",
+              show_default=True, help="RotorPy's parameter set of every agent.")
+@click.option("--wind", default="none", show_default=True, callback=_wind,
+              metavar="none|constant:VX,VY,VZ|dryden:MX,MY,MZ,SX,SY,SZ",
+              help="Wind in m/s, world frame: steady, or Dryden turbulence (mean and intensity "
+                   "per axis; needs torch). Acts through aerodynamics only.")
+@click.option("--aero/--no-aero", default=True, show_default=True,
+              help="RotorPy's aerodynamic wrenches (parasitic and rotor drag, inflow, lift).")
+@click.option("--attitude-gain-scale", type=click.FloatRange(min=0.0, min_open=True, max=1e3),
+              default=1.0, show_default=True, metavar="K",
+              help="Attitude loop K times faster: SE3 gains kp_att*K^2, kd_att*K.")
+@click.option("--inner-rate", type=click.FloatRange(min=0.0, min_open=True, max=1e5), default=100.0,
+              show_default=True, metavar="HZ",
+              help="Rate of each vehicle's SE3 controller; must divide the scenario's dt.")
+@click.option("--altitude", type=click.FloatRange(min=0.0, min_open=True, max=1e4), default=10.0,
+              show_default=True, metavar="M", help="Altitude held by a 2-D scenario's vehicles.")
+@set_option
+@click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
+              metavar="DIR", help="Write result, flown trajectory, scenario and plots to DIR.")
+def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, inner_rate, altitude,
+        overrides, as_json, out):
+    """Fly a design of SCENARIO on RotorPy multirotors, one vehicle per agent.
+
+    The scenario's formation controller (the numpy engine's terms, schedule,
+    filter and limits) runs at the scenario's dt on the vehicles' measured
+    states; each vehicle tracks its held acceleration command with RotorPy's
+    SE3 controller at --inner-rate, altitude held. The flown run is judged by
+    the scenario's own checks and metrics and printed beside the point mass
+    (formation simulate) of the same design. --out writes the run directory
+    of formation simulate --out (the flown trajectory), readable by
+    formation report.
+
+    Needs the flight extra: pip install "formation-toolkit[flight]".
+
+    \b
+    Examples:
+      formation fly paper --design 91.9202,1.5019,82.4238,14.4036,34.2422,409.643 --vehicle crazyflie
+      formation fly paper --design 24.0777,0.0021,66.2946,16.8299,22.0434,50.8013 \\
+        --no-aero --attitude-gain-scale 3 --inner-rate 300 --out runs/fly
+      formation fly paper --wind constant:3,0,0 --json
+    """
+    from formation.flight import fly as fly_design
+    from formation.flight.errors import require_rotorpy
+    from formation.flight.fleet import FlightSettings, inner_steps
+
+    require_rotorpy()
+    loaded = load(scenario, overrides)
+    inner_steps(loaded.model.dt, inner_rate)
+    settings = FlightSettings(vehicle, wind, aero, attitude_gain_scale, inner_rate, altitude)
+    result = fly_design(loaded, design, settings, record=out is not None)
+    row = {"scenario": loaded.name, **result.row(0)}
+    if out is not None:
+        from formation.cli.run_files import write_run
+
+        write_run(out, loaded, result.flown, {k: v for k, v in row.items()},
+                  command="formation fly")
+    if as_json:
+        echo_json(row)
+    else:
+        echo_table(summary_rows(loaded, row, result.flown.units, out))
+
+
+def summary_rows(scenario, row: dict, units: dict[str, str], out: Path | None) -> list[tuple[str, str]]:
+    """The human report: ``(label, value)`` rows, each metric flown beside point mass.
+
+    Parameters
+    ----------
+    scenario : Scenario
+    row : dict
+        :meth:`FlightResult.row`, with ``scenario``.
+    units : dict of str to str
+    out : Path or None
+    """
+    flight, point_mass = row["flight"], row["point_mass"]
+    design = ", ".join(f"{name}={format_number(value)}"
+                       for name, value in zip(scenario.design.names, row["design"]))
+    rows = [("scenario", scenario.name), ("design", design or "(none)"),
+            ("vehicle", f"{flight['vehicle']}, aero {'on' if flight['aero'] else 'off'}, wind "
+                        f"{flight['wind']}, attitude gains x{format_number(flight['attitude_gain_scale'])}"
+                        f", {format_number(flight['inner_rate'], 'Hz')}"),
+            ("", "flown  |  point mass"),
+            ("outcome", f"{_outcome(row)}  |  {_outcome(point_mass)}")]
+    names = [m for m in HEADLINE if m in units] + [m for m in units if m not in HEADLINE]
+    rows += [(name.replace("_", " "), f"{format_number(row[name], units[name])}  |  "
+                                      f"{format_number(point_mass[name], units[name])}")
+             for name in names]
+    rows.append(("simulated", f"{row['steps']} steps  |  {point_mass['steps']} steps"))
+    if flight["peak_altitude_error"] is not None:
+        rows.append(("peak altitude error", format_number(flight["peak_altitude_error"], "m")))
+    rows.append(("flight wall time", format_number(flight["wall_time"], "s")))
+    if out is not None:
+        rows.append(("written", f"{out}"))
+    return rows
+
+
+def _outcome(row: dict) -> str:
+    if not row["feasible"]:
+        return f"failed: {row['failure']}"
+    return "settled" if row["settled"] else "not settled"

@@ -1,0 +1,176 @@
+"""One RotorPy multirotor per agent, each tracking the formation's held acceleration command.
+
+Every vehicle is a ``rotorpy.vehicles.multirotor.Multirotor`` (rigid body,
+first-order motors, optional parasitic and rotor drag) driven by RotorPy's
+``SE3Control`` at the inner rate (100 Hz by default), commanding motor speeds.
+Over one formation step ``[t_k, t_k + dt)`` with the command ``u`` held, the
+SE3 controller is given the flat outputs a point mass would follow from the
+vehicle's measured state at ``t_k``:
+
+    x(tau) = r_k + v_k tau + u tau^2 / 2,   x_dot = v_k + u tau,   x_ddot = u
+
+in the formation's axes (x, y for a 2-D scenario), and altitude hold on z
+(``z = altitude``, ``z_dot = z_ddot = 0``); yaw 0. The acceleration is the
+feedforward, the SE3 position and velocity gains correct the deviation
+within the step, and the reference is re-anchored at the measured state at
+every formation step, so nothing but the formation controller steers the
+swarm between steps. With an instantaneous attitude loop and no drag the
+vehicle follows the point mass exactly.
+
+The attitude loop's speed is scaled by ``attitude_gain_scale`` ``K``: the SE3
+attitude gains become ``kp_att K^2`` and ``kd_att K`` (natural frequency times
+``K``, damping ratio kept).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from formation.flight.errors import FlightError
+
+VEHICLES = ("crazyflie", "hummingbird")
+"""RotorPy's parameter sets (``rotorpy.vehicles.<name>_params.quad_params``)."""
+
+GRAVITY = 9.81
+"""RotorPy's gravity, m/s^2."""
+
+
+@dataclass(frozen=True)
+class FlightSettings:
+    """How the vehicles fly.
+
+    Attributes
+    ----------
+    vehicle : {"crazyflie", "hummingbird"}
+    wind : WindSpec
+    aero : bool
+        RotorPy's aerodynamic wrenches (parasitic drag, rotor drag, induced inflow,
+        translational lift); wind acts only through them.
+    attitude_gain_scale : float
+        ``K`` above; 1 is RotorPy's tuning.
+    inner_rate : float
+        SE3 controller rate, Hz; the formation's ``dt`` must be a whole number of its steps.
+    altitude : float
+        Altitude held, m (a 2-D scenario's plane).
+    """
+
+    vehicle: str
+    wind: object
+    aero: bool = True
+    attitude_gain_scale: float = 1.0
+    inner_rate: float = 100.0
+    altitude: float = 10.0
+
+    def as_dict(self) -> dict:
+        return {"vehicle": self.vehicle, "wind": str(self.wind), "aero": self.aero,
+                "attitude_gain_scale": self.attitude_gain_scale, "inner_rate": self.inner_rate,
+                "altitude": self.altitude}
+
+
+def vehicle_params(settings: FlightSettings) -> dict:
+    """RotorPy's parameter dict of ``settings.vehicle`` with the attitude gains scaled (a copy)."""
+    import importlib
+
+    if settings.vehicle not in VEHICLES:
+        raise FlightError(f"vehicle: expected one of {', '.join(VEHICLES)}, got {settings.vehicle!r}")
+    module = importlib.import_module(f"rotorpy.vehicles.{settings.vehicle}_params")
+    params = dict(module.quad_params)
+    scale = float(settings.attitude_gain_scale)
+    params["kp_att"] = params["kp_att"] * scale ** 2
+    params["kd_att"] = params["kd_att"] * scale
+    return params
+
+
+def inner_steps(dt: float, inner_rate: float) -> int:
+    """How many vehicle steps make one formation step; ``dt * inner_rate`` must be whole."""
+    count = round(dt * inner_rate)
+    if count < 1 or abs(count - dt * inner_rate) > 1e-9 * max(1.0, dt * inner_rate):
+        raise FlightError(f"inner rate: expected a rate in Hz that divides the scenario's "
+                          f"dt = {dt:g} s into whole steps, got {inner_rate:g} Hz")
+    return count
+
+
+class Fleet:
+    """The vehicles of every candidate still flying, rows ``(B, A)``.
+
+    Parameters
+    ----------
+    settings : FlightSettings
+    positions, velocities : ndarray, shape (B, A, D)
+        The scenario's initial state (``D`` 2 or 3); vehicles start level at hover.
+    dt : float
+        The formation's step, s.
+    """
+
+    def __init__(self, settings: FlightSettings, positions: np.ndarray, velocities: np.ndarray,
+                 dt: float):
+        from rotorpy.controllers.quadrotor_control import SE3Control
+        from rotorpy.vehicles.multirotor import Multirotor
+
+        self.settings = settings
+        self.dim = positions.shape[-1]
+        self.dt = dt
+        self.substeps = inner_steps(dt, settings.inner_rate)
+        params = vehicle_params(settings)
+        self.vehicle = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=settings.aero)
+        self.controller = SE3Control(params)
+        hover = np.sqrt(params["mass"] * GRAVITY / (params["num_rotors"] * params["k_eta"]))
+        self.states = [[self._initial(r, v, hover, params["num_rotors"]) for r, v in zip(rows, vrows)]
+                       for rows, vrows in zip(positions, velocities)]
+        inner_dt = dt / self.substeps
+        self.winds = [[settings.wind.make(inner_dt, settings.altitude) for _ in rows]
+                      for rows in positions]
+        self.peak_altitude_error = np.zeros(len(positions))
+        """Largest altitude deviation of any agent, m, per candidate (B,)."""
+        self.rows = np.arange(len(positions))
+
+    def _initial(self, position, velocity, hover: float, rotors: int) -> dict:
+        x, v = np.zeros(3), np.zeros(3)
+        x[2] = self.settings.altitude
+        x[:self.dim], v[:self.dim] = position, velocity
+        return {"x": x, "v": v, "q": np.array([0.0, 0.0, 0.0, 1.0]), "w": np.zeros(3),
+                "wind": np.zeros(3), "rotor_speeds": np.full(rotors, hover)}
+
+    def keep(self, kept: np.ndarray) -> None:
+        """Drop the rows whose candidates finished; ``kept`` (B_rows,) bool."""
+        rows = np.flatnonzero(kept)
+        self.states = [self.states[i] for i in rows]
+        self.winds = [self.winds[i] for i in rows]
+        self.rows = self.rows[rows]
+
+    def state(self) -> tuple[np.ndarray, np.ndarray]:
+        """Measured positions and velocities in the formation's axes, each (B, A, D)."""
+        positions = np.array([[s["x"][:self.dim] for s in row] for row in self.states])
+        velocities = np.array([[s["v"][:self.dim] for s in row] for row in self.states])
+        return positions, velocities
+
+    def fly(self, t0: float, acceleration: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Fly one formation step from ``t0`` with ``acceleration`` (B, A, D) held; the new state."""
+        h = self.dt / self.substeps
+        for b, (row, winds) in enumerate(zip(self.states, self.winds)):
+            for a, (start, wind) in enumerate(zip(row, winds)):
+                row[a] = self._track(start, wind, acceleration[b, a], t0, h, self.rows[b])
+        return self.state()
+
+    def _track(self, state: dict, wind, command: np.ndarray, t0: float, h: float, row: int) -> dict:
+        """One vehicle over one formation step: the SE3 loop on the point-mass flat outputs."""
+        r0, v0 = state["x"].copy(), state["v"].copy()
+        u = np.zeros(3)
+        u[:self.dim] = command
+        hold = self.dim == 2
+        for i in range(self.substeps):
+            tau = i * h
+            flat = {"x": r0 + v0 * tau + 0.5 * u * tau ** 2, "x_dot": v0 + u * tau, "x_ddot": u.copy(),
+                    "x_dddot": np.zeros(3), "x_ddddot": np.zeros(3), "yaw": 0.0, "yaw_dot": 0.0,
+                    "yaw_ddot": 0.0}
+            if hold:
+                flat["x"][2], flat["x_dot"][2] = self.settings.altitude, 0.0
+            state["wind"] = wind.update(t0 + tau, state["x"])
+            control = self.controller.update(t0 + tau, state, flat)
+            state = self.vehicle.step(state, control, h)
+            if hold:
+                self.peak_altitude_error[row] = max(self.peak_altitude_error[row],
+                                                    abs(state["x"][2] - self.settings.altitude))
+        return state
