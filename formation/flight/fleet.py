@@ -19,7 +19,10 @@ vehicle follows the point mass exactly.
 
 The attitude loop's speed is scaled by ``attitude_gain_scale`` ``K``: the SE3
 attitude gains become ``kp_att K^2`` and ``kd_att K`` (natural frequency times
-``K``, damping ratio kept).
+``K``, damping ratio kept). A loop much faster than RotorPy's tuning also needs
+faster motors (``motor_speedup``: ``tau_m`` divided by it) and a higher inner rate:
+the motor lag and the zero-order hold of the 100 Hz loop destabilise the
+attitude loop from ``K`` of about 3 (measured: docs/flight.md).
 """
 
 from __future__ import annotations
@@ -50,6 +53,8 @@ class FlightSettings:
         translational lift); wind acts only through them.
     attitude_gain_scale : float
         ``K`` above; 1 is RotorPy's tuning.
+    motor_speedup : float
+        RotorPy's motor time constant ``tau_m`` divided by this (1: the parameter set's).
     inner_rate : float
         SE3 controller rate, Hz; the formation's ``dt`` must be a whole number of its steps.
     altitude : float
@@ -61,16 +66,18 @@ class FlightSettings:
     aero: bool = True
     attitude_gain_scale: float = 1.0
     inner_rate: float = 100.0
+    motor_speedup: float = 1.0
     altitude: float = 10.0
 
     def as_dict(self) -> dict:
         return {"vehicle": self.vehicle, "wind": str(self.wind), "aero": self.aero,
-                "attitude_gain_scale": self.attitude_gain_scale, "inner_rate": self.inner_rate,
+                "attitude_gain_scale": self.attitude_gain_scale, "motor_speedup": self.motor_speedup,
+                "inner_rate": self.inner_rate,
                 "altitude": self.altitude}
 
 
 def vehicle_params(settings: FlightSettings) -> dict:
-    """RotorPy's parameter dict of ``settings.vehicle`` with the attitude gains scaled (a copy)."""
+    """RotorPy's parameter dict of ``settings.vehicle``, attitude gains and motor lag scaled (a copy)."""
     import importlib
 
     if settings.vehicle not in VEHICLES:
@@ -80,6 +87,7 @@ def vehicle_params(settings: FlightSettings) -> dict:
     scale = float(settings.attitude_gain_scale)
     params["kp_att"] = params["kp_att"] * scale ** 2
     params["kd_att"] = params["kd_att"] * scale
+    params["tau_m"] = params["tau_m"] / float(settings.motor_speedup)
     return params
 
 
