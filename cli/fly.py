@@ -40,6 +40,13 @@ def _wind(ctx, param, value: str):
 @click.option("--motor-speedup", type=click.FloatRange(min=0.0, min_open=True, max=1e3), default=1.0,
               show_default=True, metavar="M",
               help="Motors M times faster (RotorPy's tau_m / M): a fast attitude loop needs both.")
+@click.option("--inertia-scale", type=click.FloatRange(min=0.0, min_open=True, max=1e3), default=1.0,
+              show_default=True, metavar="S",
+              help="Moments of inertia times S: 1/K^2 keeps a K-times faster attitude loop "
+                   "within the motors' authority.")
+@click.option("--position-gain-scale", type=click.FloatRange(min=0.0, min_open=True, max=1e3),
+              default=1.0, show_default=True, metavar="P",
+              help="SE3 position and velocity gains kp_pos*P^2, kd_pos*P.")
 @click.option("--inner-rate", type=click.FloatRange(min=0.0, min_open=True, max=1e5), default=100.0,
               show_default=True, metavar="HZ",
               help="Rate of each vehicle's SE3 controller; must divide the scenario's dt.")
@@ -49,8 +56,8 @@ def _wind(ctx, param, value: str):
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               metavar="DIR", help="Write result, flown trajectory, scenario and plots to DIR.")
-def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedup, inner_rate,
-        altitude, overrides, as_json, out):
+def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedup, inertia_scale,
+        position_gain_scale, inner_rate, altitude, overrides, as_json, out):
     """Fly a design of SCENARIO on RotorPy multirotors, one vehicle per agent.
 
     The scenario's formation controller (the numpy engine's terms, schedule,
@@ -68,7 +75,7 @@ def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedu
     Examples:
       formation fly paper --design 91.9202,1.5019,82.4238,14.4036,34.2422,409.643 --vehicle crazyflie
       formation fly paper --design 24.0777,0.0021,66.2946,16.8299,22.0434,50.8013 \\
-        --no-aero --attitude-gain-scale 5 --motor-speedup 5 --inner-rate 500 --out runs/fly
+        --no-aero --attitude-gain-scale 3 --inertia-scale 0.1111 --position-gain-scale 3 --out runs/fly
       formation fly paper --wind constant:3,0,0 --json
     """
     from formation.flight import fly as fly_design
@@ -81,8 +88,10 @@ def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedu
         inner_steps(loaded.model.dt, inner_rate)
     except FlightError as exc:
         raise click.BadParameter(str(exc).partition(": ")[2], param_hint="'--inner-rate'") from None
-    settings = FlightSettings(vehicle, wind, aero, attitude_gain_scale, inner_rate, motor_speedup,
-                              altitude)
+    settings = FlightSettings(vehicle, wind, aero=aero, attitude_gain_scale=attitude_gain_scale,
+                              inner_rate=inner_rate, motor_speedup=motor_speedup,
+                              inertia_scale=inertia_scale, position_gain_scale=position_gain_scale,
+                              altitude=altitude)
     result = fly_design(loaded, design, settings, record=out is not None)
     row = {"scenario": loaded.name, **result.row(0)}
     if out is not None:
@@ -114,6 +123,8 @@ def summary_rows(scenario, row: dict, units: dict[str, str], out: Path | None) -
             ("vehicle", f"{flight['vehicle']}, aero {'on' if flight['aero'] else 'off'}, wind "
                         f"{flight['wind']}, attitude gains x{format_number(flight['attitude_gain_scale'])}"
                         f", motors x{format_number(flight['motor_speedup'])}"
+                        f", inertia x{format_number(flight['inertia_scale'])}"
+                        f", position gains x{format_number(flight['position_gain_scale'])}"
                         f", {format_number(flight['inner_rate'], 'Hz')}"),
             ("", "flown  |  point mass"),
             ("outcome", f"{_outcome(row)}  |  {_outcome(point_mass)}")]

@@ -19,10 +19,11 @@ vehicle follows the point mass exactly.
 
 The attitude loop's speed is scaled by ``attitude_gain_scale`` ``K``: the SE3
 attitude gains become ``kp_att K^2`` and ``kd_att K`` (natural frequency times
-``K``, damping ratio kept). A loop much faster than RotorPy's tuning also needs
-faster motors (``motor_speedup``: ``tau_m`` divided by it) and a higher inner rate:
-the motor lag and the zero-order hold of the 100 Hz loop destabilise the
-attitude loop from ``K`` of about 3 (measured: docs/flight.md).
+``K``, damping ratio kept). Gains alone saturate the motors from ``K`` of about 3
+on the Hummingbird (a command reversal then demands torques the rotors cannot
+give and the vehicle flips); ``inertia_scale = 1 / K^2`` keeps the torques of a
+given attitude error, ``motor_speedup`` shortens the motor lag, and
+``position_gain_scale`` speeds up the SE3 position loop (docs/flight.md).
 """
 
 from __future__ import annotations
@@ -55,6 +56,13 @@ class FlightSettings:
         ``K`` above; 1 is RotorPy's tuning.
     motor_speedup : float
         RotorPy's motor time constant ``tau_m`` divided by this (1: the parameter set's).
+    inertia_scale : float
+        The moments of inertia times this (1: the parameter set's). ``1 / K^2`` with
+        ``attitude_gain_scale`` ``K`` keeps the torques of a given attitude error, so a
+        fast attitude loop does not saturate the motors.
+    position_gain_scale : float
+        ``P``: the SE3 position and velocity gains become ``kp_pos P^2`` and ``kd_pos P``
+        (the deviation from the step's point-mass reference corrected ``P`` times faster).
     inner_rate : float
         SE3 controller rate, Hz; the formation's ``dt`` must be a whole number of its steps.
     altitude : float
@@ -67,11 +75,15 @@ class FlightSettings:
     attitude_gain_scale: float = 1.0
     inner_rate: float = 100.0
     motor_speedup: float = 1.0
+    inertia_scale: float = 1.0
+    position_gain_scale: float = 1.0
     altitude: float = 10.0
 
     def as_dict(self) -> dict:
         return {"vehicle": self.vehicle, "wind": str(self.wind), "aero": self.aero,
                 "attitude_gain_scale": self.attitude_gain_scale, "motor_speedup": self.motor_speedup,
+                "inertia_scale": self.inertia_scale,
+                "position_gain_scale": self.position_gain_scale,
                 "inner_rate": self.inner_rate,
                 "altitude": self.altitude}
 
@@ -88,6 +100,8 @@ def vehicle_params(settings: FlightSettings) -> dict:
     params["kp_att"] = params["kp_att"] * scale ** 2
     params["kd_att"] = params["kd_att"] * scale
     params["tau_m"] = params["tau_m"] / float(settings.motor_speedup)
+    for axis in ("Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz"):
+        params[axis] = params[axis] * float(settings.inertia_scale)
     return params
 
 
@@ -122,8 +136,14 @@ class Fleet:
         self.dt = dt
         self.substeps = inner_steps(dt, settings.inner_rate)
         params = vehicle_params(settings)
-        self.vehicle = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=settings.aero)
+        # RotorPy's RK45 with its error control, first trying one step per control period
+        integrator = {"method": "RK45", "first_step": dt / self.substeps}
+        self.vehicle = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=settings.aero,
+                                  integrator_kwargs=integrator)
         self.controller = SE3Control(params)
+        position_scale = float(settings.position_gain_scale)
+        self.controller.kp_pos = self.controller.kp_pos * position_scale ** 2
+        self.controller.kd_pos = self.controller.kd_pos * position_scale
         hover = np.sqrt(params["mass"] * GRAVITY / (params["num_rotors"] * params["k_eta"]))
         self.states = [[self._initial(r, v, hover, params["num_rotors"]) for r, v in zip(rows, vrows)]
                        for rows, vrows in zip(positions, velocities)]
