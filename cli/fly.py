@@ -69,7 +69,10 @@ def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedu
     of formation simulate --out (the flown trajectory), readable by
     formation report.
 
-    Needs the flight extra: pip install "formation-toolkit[flight]".
+    A vehicle step costs milliseconds of Python: a flight that never settles
+    runs to the scenario's horizon (the paper's 3000 s is hours), so cap it,
+    e.g. --set time.horizon=120. Needs the flight extra: pip install
+    "formation-toolkit[flight]".
 
     \b
     Examples:
@@ -97,8 +100,7 @@ def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedu
     if out is not None:
         from formation.cli.run_files import write_run
 
-        write_run(out, loaded, result.flown, {k: v for k, v in row.items()},
-                  command="formation fly")
+        write_run(out, loaded, result.flown, row, command="formation fly")
     if as_json:
         echo_json(row)
     else:

@@ -134,3 +134,11 @@ def test_fly_without_rotorpy_names_the_extra(monkeypatch):
 ])
 def test_fly_refuses_bad_input_in_one_line(args, message):
     assert_refused(("fly", "paper", *args), message)
+
+
+def test_dryden_wind_without_torch_is_one_line(monkeypatch):
+    """RotorPy 3.0's Dryden module imports torch (not installed by the flight extra)."""
+    monkeypatch.setitem(sys.modules, "torch", None)
+    for name in [m for m in sys.modules if m.startswith("rotorpy.wind.dryden")]:
+        monkeypatch.delitem(sys.modules, name)
+    assert_refused(("fly", "paper", "--wind", "dryden:0,0,0,1,1,1", *SHORT), "needs torch")

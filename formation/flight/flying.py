@@ -90,8 +90,7 @@ def fly(scenario, design=None, settings: FlightSettings | None = None,
     require_rotorpy()
     settings = settings or FlightSettings("hummingbird", WindSpec("none"))
     batch = scenario.design.as_batch(design)
-    point_mass = simulate(scenario, batch, record=record, backend="numpy" if record else None,
-                          one_off=True)
+    point_mass = simulate(scenario, batch, record=record, one_off=True)
     start = time.perf_counter()
     outcome, altitude = _fly_batch(scenario, batch, settings, record)
     wall = time.perf_counter() - start
