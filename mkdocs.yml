@@ -72,6 +72,8 @@ nav:
       - Faithful and sensible: faithful-sensible.md
       - Robust design, the study: robust-study.md
       - The safety filter, the study: safety-study.md
+      - Vehicles: vehicles.md
+      - Flying on RotorPy: flight.md
       - The trade-off: pareto.md
       - Performance: performance.md
   - Reference:
