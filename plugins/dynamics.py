@@ -114,17 +114,29 @@ def hold_coefficients(drag: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarr
     -------
     decay, phi1, phi2 : ndarray, shape (B,) each
     """
-    values, inverse = np.unique(np.asarray(drag, dtype=np.float64), return_inverse=True)
-    table = np.empty((len(values), 3))
-    for k, c in enumerate(values.tolist()):
+    def coefficients(c: float) -> tuple[float, float, float]:
         if c == 0.0:
-            table[k] = (1.0, dt, dt * dt / 2.0)
-            continue
+            return 1.0, dt, dt * dt / 2.0
         decay = math.exp(-c * dt)
         phi1 = (1.0 - decay) / c
-        table[k] = (decay, phi1, (dt - phi1) / c)
+        return decay, phi1, (dt - phi1) / c
+
+    return per_distinct(drag, coefficients)
+
+
+def per_distinct(values: np.ndarray, coefficients) -> tuple[np.ndarray, ...]:
+    """``coefficients(value) -> tuple`` computed once per distinct value of ``values`` (B,), in
+    Python floats (as the kernels compute them), and gathered back per candidate.
+
+    Returns
+    -------
+    tuple of ndarray, shape (B,) each
+        One array per element of the tuple ``coefficients`` returns.
+    """
+    distinct, inverse = np.unique(np.asarray(values, dtype=np.float64), return_inverse=True)
+    table = np.array([coefficients(v) for v in distinct.tolist()], dtype=np.float64)
     rows = table[inverse.reshape(-1)]
-    return rows[:, 0], rows[:, 1], rows[:, 2]
+    return tuple(rows[:, j] for j in range(rows.shape[1]))
 
 
 class FirstOrderLag(StatefulDynamics):
@@ -204,12 +216,11 @@ def lag_coefficients(tau: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
     -------
     decay, lag_v, lag_r : ndarray, shape (B,) each
     """
-    values, inverse = np.unique(np.asarray(tau, dtype=np.float64), return_inverse=True)
-    table = np.zeros((len(values), 3))
-    for k, t in enumerate(values.tolist()):
-        if t > 0.0:
-            decay = math.exp(-dt / t)
-            lag_v = t * (1.0 - decay)
-            table[k] = (decay, lag_v, t * (dt - lag_v))
-    rows = table[inverse.reshape(-1)]
-    return rows[:, 0], rows[:, 1], rows[:, 2]
+    def coefficients(t: float) -> tuple[float, float, float]:
+        if t <= 0.0:
+            return 0.0, 0.0, 0.0
+        decay = math.exp(-dt / t)
+        lag_v = t * (1.0 - decay)
+        return decay, lag_v, t * (dt - lag_v)
+
+    return per_distinct(tau, coefficients)
