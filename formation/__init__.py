@@ -62,6 +62,7 @@ _EXPORTS = {
     "ExecutorError": "formation.errors",
     "BudgetExhausted": "formation.errors",
     "NoKernel": "formation.errors",
+    "FlightError": "formation.errors",
 }
 __all__ = list(_EXPORTS)
 

@@ -182,6 +182,10 @@ class PluginFailure(FormationError, RuntimeError):
 SIGNAL_NAMES = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}
 
 
+class FlightError(FormationError, ValueError):
+    """Flying cannot start: RotorPy (or a model it needs) missing, or a bad flight setting."""
+
+
 class BudgetExhausted(Exception):
     """Raised by a problem's ``evaluate`` once the evaluation budget is spent (a signal between
     the problem and the optimiser that drives it, not an error: not a FormationError)."""

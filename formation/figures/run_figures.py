@@ -21,6 +21,7 @@ its options and the versions of the toolkit and its main dependencies.
 from __future__ import annotations
 
 import csv
+import io
 import sys
 from pathlib import Path
 
@@ -191,7 +192,8 @@ def best_so_far(evaluations_csv: Path):
     """
     import numpy as np
 
-    with open(evaluations_csv, newline="", encoding="utf-8") as stream:
-        rows = list(csv.DictReader(stream))
+    from formation.runs.files import read_text
+
+    rows = list(csv.DictReader(io.StringIO(read_text(evaluations_csv), newline="")))
     objective = np.array([float(r["objective"]) if r["feasible"] == "1" else np.inf for r in rows])
     return np.minimum.accumulate(objective)

@@ -2,14 +2,10 @@
 
 from __future__ import annotations
 
-from formation.errors import FormationError
+from formation.errors import FlightError
 
 FLIGHT_HINT = 'formation fly needs the flight extra: pip install "formation-toolkit[flight]"'
 """The one line printed when RotorPy is not installed."""
-
-
-class FlightError(FormationError, ValueError):
-    """Flying cannot start: RotorPy (or a model it needs) missing, or a bad flight setting."""
 
 
 def require_rotorpy() -> None:

@@ -211,15 +211,24 @@ def designs_from_runs(paths, scenario) -> np.ndarray:
 
 
 def _front_designs(path: Path, names) -> list[np.ndarray]:
+    """The designs of a ``front.csv`` (a regular file within the run-file limit)."""
     import csv
+    import io
 
-    with open(path, newline="", encoding="utf-8") as stream:
-        reader = csv.DictReader(stream)
+    from formation.errors import RunFileError
+    from formation.runs.files import read_text
+
+    try:
+        reader = csv.DictReader(io.StringIO(read_text(path), newline=""))
         missing = [n for n in names if n not in (reader.fieldnames or [])]
         if missing:
             raise ExtremesError(f"--init-from: {path} has no column {missing[0]!r}; expected the design "
-                            f"variables of this scenario ({', '.join(names)})")
+                                f"variables of this scenario ({', '.join(names)})")
         return [np.array([float(row[n]) for n in names]) for row in reader]
+    except (RunFileError, csv.Error, ValueError, TypeError) as exc:
+        if isinstance(exc, ExtremesError):
+            raise
+        raise ExtremesError(f"--init-from: {path}: not a front formation wrote ({exc})") from None
 
 
 def _best_design(path: Path, scenario) -> np.ndarray:
