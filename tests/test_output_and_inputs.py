@@ -16,7 +16,7 @@ from formation.errors import OutputError, ScenarioError
 from formation.output import destination, write_json, write_text
 from formation.studies.optimisation_run import StudyError, run_study
 from formation.studies.optimize import robust_objective
-from tests.test_reliability import cli
+from cli_runner import run as cli
 
 NOISE = "agents.initial.velocity_noise.values"
 
