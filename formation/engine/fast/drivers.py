@@ -22,6 +22,7 @@ from formation.errors import PluginFailure
 from formation.kernels.jit import numba
 from formation.kernels.npmath import compile_cached, power_loop
 from formation.engine.fast import aside, frame, generate, loopfile, raised
+from formation.engine.fast.arrange import arrange
 from formation.engine.fast.atomics import scalar_loops
 from formation.engine.fast.compile_note import will_compile
 from formation.engine.fast.compose import compose, gains_table, initial_states, layout_of, tune_table
@@ -45,14 +46,21 @@ def loop_for(model: Model):
     if problems:
         raise ValueError("the fast engine cannot run this model: " + "; ".join(problems)
                          + " (use engine='numpy')")
-    return loopfile.loop_module(slots, model.order, layout_of(model)), slots
+    layout = layout_of(model)
+    return loopfile.loop_module(slots, model.order, layout), arrange(slots, layout).slots
 
 
 def arguments(model: Model, slots, params: CandidateParams) -> tuple:
-    """The generated drivers' arguments for ``params`` (outputs excluded)."""
+    """The generated drivers' arguments for ``params`` (outputs excluded); ``slots`` as
+    :func:`loop_for` gives them (in the columns' order of :mod:`formation.engine.fast.arrange`)."""
     positions, velocities = initial_states(model, params.batch)
+    arrangement = arrange(slots, layout_of(model))
+    slots = arrangement.slots
+    groups = arrangement.table()
     fpar = np.zeros(generate.N_F)
-    ipar = np.zeros(generate.N_I, dtype=np.int64)
+    ipar = np.zeros(generate.N_I + len(groups), dtype=np.int64)
+    ipar[generate.N_I:] = groups
+    ipar[generate.I_OBSTACLES] = len(model.obstacles)
     fpar[generate.F_DT] = float(model.dt)
     ipar[generate.I_STEPS] = int(model.steps)
     cap = getattr(model, "settling_cap", None)
@@ -69,6 +77,12 @@ def arguments(model: Model, slots, params: CandidateParams) -> tuple:
     # the step loop views what the frame points to as C-contiguous (formation.engine.fast.frame)
     gains = np.ascontiguousarray(gains_table(model, slots, params), dtype=np.float64)
     return positions, velocities, gains, fpar, ipar, offs, data, tune
+
+
+def fits(shape: tuple, given: tuple) -> bool:
+    """Whether initial states of shape ``given`` (agents, dimension) fit a loop's ``SHAPE``
+    (``None`` where the loop reads the size at run time)."""
+    return len(shape) == len(given) and all(s is None or s == g for s, g in zip(shape, given))
 
 
 def run(model: Model, params: CandidateParams, threads: int | None = None) -> Outcome:
@@ -103,7 +117,7 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
                          f"got {threads}")
     module, slots = loop_for(model)
     args = arguments(model, slots, params)
-    if args[0].shape[1:] != module.SHAPE:   # the loop views its arrays by literal shapes
+    if not fits(module.SHAPE, args[0].shape[1:]):   # the loop views arrays by literal shapes
         raise ValueError(f"the loop for {module.SHAPE} (agents, dimension) was given "
                          f"initial states of shape {args[0].shape[1:]}")
     batch = params.batch

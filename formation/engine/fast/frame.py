@@ -59,83 +59,113 @@ ARRAYS = (
 )
 #: the safety filter's record (2, 4, A), in compositions with a filter
 FILTER = ("flt", 3, "float64", "flt")
+#: each obstacle's distance from the leader (O,), in compositions whose obstacles run in
+#: loops (:mod:`formation.engine.fast.arrange`): measured by kind, reduced in the scenario's order
+LEAD = ("lead", 1, "float64", "lead")
+#: the optional rows by name, in the order they follow :data:`ARRAYS`
+OPTIONAL = {"flt": FILTER, "lead": LEAD}
 
 
-def arrays(has_filter: bool) -> tuple:
-    """The rows of a composition's frame."""
-    return ARRAYS + ((FILTER,) if has_filter else ())
+def _extras(extra) -> tuple[str, ...]:
+    """The optional rows' names: ``extra`` a tuple of names of :data:`OPTIONAL`, or a bool
+    (whether the filter's record is there)."""
+    if isinstance(extra, bool):
+        return ("flt",) if extra else ()
+    return tuple(name for name in OPTIONAL if name in extra)
 
 
-def power_loop_slot(has_filter: bool) -> int:
+def arrays(extra=()) -> tuple:
+    """The rows of a composition's frame: :data:`ARRAYS` and the optional ``extra`` rows
+    (names of :data:`OPTIONAL`, or a bool: the filter's record)."""
+    return ARRAYS + tuple(OPTIONAL[name] for name in _extras(extra))
+
+
+def power_loop_slot(extra=()) -> int:
     """Where the power loop's address goes: right after the rows."""
-    return ROW * len(arrays(has_filter))
+    return ROW * len(arrays(extra))
 
 
-def reason_slot(has_filter: bool) -> int:
+def reason_slot(extra=()) -> int:
     """Where the loop writes the failed check (or -1)."""
-    return power_loop_slot(has_filter) + 1
+    return power_loop_slot(extra) + 1
 
 
-def size(has_filter: bool) -> int:
+def size(extra=()) -> int:
     """int64 in the frame: the rows, the power loop, the failed check."""
-    return reason_slot(has_filter) + 1
+    return reason_slot(extra) + 1
 
 
-def fill(has_filter: bool, indent: str = "    ") -> list[str]:
+def fill(extra=(), indent: str = "    ") -> list[str]:
     """The driver's lines writing the frame (``frame``, int64) of candidate ``b``."""
-    lines = [f"{indent}frame = _zeros_int({size(has_filter)})"]
-    for row, (_, _, _, expression) in enumerate(arrays(has_filter)):
+    lines = [f"{indent}frame = _zeros_int({size(extra)})"]
+    for row, (_, _, _, expression) in enumerate(arrays(extra)):
         lines.append(f"{indent}_put(frame, {row * ROW}, {expression})")
-    lines.append(f"{indent}frame[{power_loop_slot(has_filter)}] = pw[0]")
-    lines.append(f"{indent}frame[{reason_slot(has_filter)}] = {UNFINISHED}")
+    lines.append(f"{indent}frame[{power_loop_slot(extra)}] = pw[0]")
+    lines.append(f"{indent}frame[{reason_slot(extra)}] = {UNFINISHED}")
     return lines
 
 
-def owners(has_filter: bool) -> str:
+def owners(extra=()) -> str:
     """The tuple of the driver's arrays (and tuples of arrays) the rows point into, kept
     alive over the loop's call: each row's expression without its index, once."""
     names = dict.fromkeys(expression.split("[")[0]
-                          for _, _, _, expression in arrays(has_filter))
+                          for _, _, _, expression in arrays(extra))
     return "(" + ", ".join(names) + ")"
 
 
-def layout_shapes(agents: int, dim: int, obstacles: int) -> dict[str, tuple[int, ...]]:
-    """The shapes of the arrays a composition's layout fixes, by their names in the loop.
+def layout_shapes(agents, dim: int, obstacles) -> dict[str, tuple]:
+    """The shapes of the step loop's arrays a composition's layout fixes, by their names in the
+    loop: numbers where the layout writes them in as literals, else the expressions the
+    driver allocates them by (``agents``, ``obstacles``: an int, or the driver's expression
+    for the count read at run time, e.g. ``"n_agents"``).
 
-    The step loop views these with the numbers themselves, not the frame's
-    shape slots: with the agent count and the dimension known to the
-    compiler, LLVM unrolls the loops over agents and over components, and
-    the kernels' ``shape[1] == 3`` branches fold away (the numbers
-    bit-identical; docs/architecture.md, "The compiled path"). A loop is
-    therefore generated per layout; the driver allocates by the same numbers
-    and refuses initial states of another shape.
+    The step loop views an array whose shape is all numbers with those numbers, not the
+    frame's shape slots: with the agent count and the dimension known to the compiler, LLVM
+    unrolls the loops over agents and over components, and the kernels' ``shape[1] == 3``
+    branches fold away (the numbers bit-identical; docs/architecture.md, "The compiled
+    path"). Such a loop serves one layout; the driver allocates by the same numbers and
+    refuses initial states of another shape. Beyond the thresholds of
+    :mod:`formation.engine.fast.arrange` the counts are read at run time instead, and one
+    loop serves every count.
     """
     return {"state": (6, agents, dim), "sat": (2, agents), "leader": (4, dim),
             "od": (obstacles, agents), "odir": (obstacles, agents, dim),
-            "radii": (obstacles,), "passed": (obstacles,), "flt": (2, 4, agents)}
+            "radii": (obstacles,), "passed": (obstacles,), "flt": (2, 4, agents),
+            "lead": (obstacles,)}
+
+
+def literal(shapes: dict) -> dict[str, tuple[int, ...]]:
+    """The entries of ``shapes`` (:func:`layout_shapes`) that are numbers only: the arrays the
+    step loop views by literal shapes."""
+    return {name: shape for name, shape in shapes.items()
+            if all(isinstance(n, int) for n in shape)}
 
 
 def allocate(name: str, shapes: dict, indent: str = "    ") -> str:
     """The driver's line allocating the loop's array ``name`` (zeros) in its layout shape
-    (:func:`layout_shapes`), the shape the loop views it with."""
-    dtype = next(d for n, _, d, _ in ARRAYS + (FILTER,) if n == name)
+    (:func:`layout_shapes`: numbers, or the driver's expressions of run-time counts)."""
+    dtype = next(d for n, _, d, _ in ARRAYS + tuple(OPTIONAL.values()) if n == name)
     zeros = "_zeros_bool" if dtype == "bool_" else "_zeros"
     shape = shapes[name]
-    size = math.prod(shape)
+    if all(isinstance(n, int) for n in shape):
+        size = str(math.prod(shape))
+    else:
+        size = " * ".join(f"({n})" if isinstance(n, str) else str(n) for n in shape)
+    dims = ", ".join(str(n) for n in shape)
     return (f"{indent}{name} = {zeros}({size})" if len(shape) == 1
-            else f"{indent}{name} = {zeros}({size}).reshape({shape})")
+            else f"{indent}{name} = {zeros}({size}).reshape(({dims}))")
 
 
-def read(has_filter: bool, shapes: dict, indent: str = "    ") -> list[str]:
+def read(extra, shapes: dict, indent: str = "    ") -> list[str]:
     """The step loop's lines making its arrays (and ``pw``, ``sw``) from ``frame``; an array
     named in ``shapes`` (:func:`layout_shapes`) gets that shape, the others the frame's."""
-    lines = [f"{indent}frame = _view(frame_pointer, ({size(has_filter)},), np.int64)"]
-    for row, (name, dims, dtype, _) in enumerate(arrays(has_filter)):
+    lines = [f"{indent}frame = _view(frame_pointer, ({size(extra)},), np.int64)"]
+    for row, (name, dims, dtype, _) in enumerate(arrays(extra)):
         at = row * ROW
         numbers = ([str(n) for n in shapes[name]] if name in shapes
                    else [f"frame[{at + 1 + d}]" for d in range(dims)])
         shape = ", ".join(numbers)
         lines.append(f"{indent}{name} = _view(frame[{at}], ({shape},), np.{dtype})")
-    lines += [f"{indent}pw = (frame[{power_loop_slot(has_filter)}], power_work, power_call)",
+    lines += [f"{indent}pw = (frame[{power_loop_slot(extra)}], power_work, power_call)",
               f"{indent}sw = (sum_stack, sum_left)"]
     return lines

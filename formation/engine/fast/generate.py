@@ -20,15 +20,17 @@ import re
 
 from formation.engine.fast import frame
 from formation.kernels import Layout
+from formation.engine.fast.arrange import (I_HAS_CAP, I_OBSTACLES, I_POW_LOOP, I_STEP_LOOP,
+                                           I_STEPS, N_I, Arrangement, arrange)
 from formation.engine.fast.compose import Slot
+from formation.engine.fast.context import context_phase
+from formation.engine.fast.driver_source import (O_REASON, O_SETTLED, O_STEPS, flt as _flt,
+                                                 simulate_one, slices as _slices, drivers)
 from formation.engine.fast.splice import Phase, splice_calls
 
-#: slots of the scalar arrays passed to every generated loop
+#: slots of the scalar arrays passed to every generated loop (``ipar``'s: arrange.I_*)
 F_DT, F_CAP = 0, 1
 N_F = 2
-I_STEPS, I_HAS_CAP, I_POW_LOOP, I_STEP_LOOP = 0, 1, 2, 3
-N_I = 4
-O_SETTLED, O_REASON, O_STEPS = 0, 1, 2
 
 # -- the source ---------------------------------------------------------------------
 
@@ -51,29 +53,19 @@ def _reads(slot: Slot, k: int, reads, names: dict) -> str:
     return "".join(", " + own.get(r, names.get(r, r)) for r in reads)
 
 
-def _imports(slots: list[Slot]) -> tuple[list[str], dict]:
-    """Import lines of every kernel, and (slot index, role) -> local name."""
+def _imports(arrangement: Arrangement) -> tuple[list[str], dict]:
+    """Import lines of every kernel, and (column, role) -> local name for the written-out
+    slots, (``"g<group>"``, role) -> local name for the obstacle groups."""
     lines, local = [], {}
-    for k, slot in enumerate(slots):
+    owners = [(k, f"k{k}_", arrangement.slots[k]) for k in range(arrangement.fixed)]
+    owners += [(f"g{g}", f"g{g}_", arrangement.slots[group.first])
+               for g, group in enumerate(arrangement.groups)]
+    for owner, prefix, slot in owners:
         for role, path in sorted(slot.kernels.paths().items()):
             module, function = path.split(":")
-            name = f"k{k}_{role}"
-            lines.append(f"from {module} import {function} as {name}")
-            local[k, role] = name
+            lines.append(f"from {module} import {function} as {prefix}{role}")
+            local[owner, role] = prefix + role
     return lines, local
-
-
-#: what the step loop receives of the slots: their numbers, this candidate's tunables,
-#: state and scratch, each concatenated over the slots, and the offsets of slot k's part in
-#: ``offs[:, k:k + 2]`` (rows: data, tunables, state, scratch). Four flat arrays keep the
-#: frame short; the loop cuts each slot's views once per candidate.
-_ROWS = (("D", "data"), ("T", "tune"), ("S", "state_all"), ("W", "scratch_all"))
-
-
-def _slices(used) -> list[str]:
-    """Slot ``k``'s views of the four arrays, by name (``D{k}``, ``T{k}``, ``S{k}``, ``W{k}``)."""
-    return [f"    {name}{k} = {whole}[offs[{row}, {k}]:offs[{row}, {k + 1}]]"
-            for k in used for row, (name, whole) in enumerate(_ROWS)]
 
 
 _VIEW = re.compile(r"^    ([DTSW]\d+) = \w+\[offs\[")
@@ -90,49 +82,6 @@ def _drop_unused_views(text: str) -> str:
         unused = {n for name, n in views.items() if not re.search(rf"\b{name}\b", rest)}
         kept.append("\n".join(line for n, line in enumerate(lines) if n not in unused))
     return "".join(kept)
-
-
-def _context(slots, local, dim) -> list[Phase]:
-    leader = next(k for k, s in enumerate(slots) if s.role == "leader")
-    z = "r[i, 2]" if dim == 3 else "0.0"
-    zl = "rl[2]" if dim == 3 else "0.0"
-    out = ["def _context(t, r, rl, vl, od, odir, radii, passed, pw, sw):",
-           "    n_agents = r.shape[0]",
-           f"    {local[leader, 'state']}(D{leader}, t, rl, vl)",
-           "    lod = np.inf", "    allp = True", "    clearance = np.inf"]
-    obstacles = [k for k, s in enumerate(slots) if s.role == "obstacle"]
-    for o, k in enumerate(obstacles):
-        measure = local[k, "measure"]
-        out += ["    for i in range(n_agents):",
-                f"        dist, dx, dy, dz = {measure}(D{k}, T{k}, t, r[i, 0], r[i, 1], {z})",
-                f"        od[{o}, i] = dist",
-                f"        odir[{o}, i, 0] = dx",
-                f"        odir[{o}, i, 1] = dy"]
-        if dim == 3:
-            out.append(f"        odir[{o}, i, 2] = dz")
-        out += [f"        clearance = nan_min(clearance, dist - radii[{o}])",
-                f"    dist, dx, dy, dz = {measure}(D{k}, T{k}, t, rl[0], rl[1], {zl})",
-                "    lod = nan_min(lod, dist)",
-                f"    if not passed[{o}]:"]
-        if (k, "passed") in local:     # the obstacle's own rule (a moving one's)
-            vzl = "vl[2]" if dim == 3 else "0.0"
-            out.append(f"        passed[{o}] = {local[k, 'passed']}(D{k}, T{k}, t, rl[0], rl[1], "
-                       f"{zl}, vl[0], vl[1], {vzl})")
-        else:
-            out += ["        dot = 0.0", "        dot += dx * vl[0]", "        dot += dy * vl[1]"]
-            if dim == 3:
-                out.append("        dot += dz * vl[2]")
-            out.append(f"        passed[{o}] = dot > 0.0")
-        out.append(f"    allp = allp and passed[{o}]")
-    out += ["    smallest = np.inf      # sqrt is monotonic: the least square gives the least distance",
-            "    for i in range(n_agents):",
-            "        for j in range(i + 1, n_agents):",
-            "            s = 0.0",
-            *(line for d in range(dim)
-              for line in (f"            x = r[i, {d}] - r[j, {d}]", "            s += x * x")),
-            "            smallest = nan_min(smallest, s)",
-            "    return lod, allp, math.sqrt(smallest), clearance"]
-    return [Phase(out)]
 
 
 def _control(slots, local, dim) -> list[Phase]:
@@ -175,17 +124,6 @@ def _control(slots, local, dim) -> list[Phase]:
         out.append("        acc[i, 2] = az")
     out.append("        sat[i] = clipped")
     return [Phase(select), Phase(out)]
-
-
-_FILTER_RECORD = ("filter_active", "filter_change", "filter_infeasibility", "barrier")
-
-
-def _flt(slots) -> str:
-    """The filter's record of a step (4, A) in a phase's parameters, when there is a filter or
-    a component reads the record (without a filter it stays as numpy's engine leaves it:
-    nothing active or changed, a nan barrier)."""
-    return ", flt" if any(s.role == "filter" or set(_FILTER_RECORD) & set(s.kernels.reads)
-                          for s in slots) else ""
 
 
 def _filter_lines(slots, local, k, limits, dim) -> list[str]:
@@ -310,85 +248,6 @@ _RUN_STANDARD = '''        if step > 0:
 '''
 
 
-def _simulate_one(slots, local, layout, shapes) -> list[str]:
-    n = len(slots)
-    out = ["@compiled(ONE_RUN_INLINE)",
-           "def simulate_one(b, positions, velocities, gains, fpar, ipar, offs, data, tunes, "
-           "out_values, out_ints):",
-           f"    n_agents = {layout.agents}",
-           f"    n_obs = {layout.obstacles}",
-           "    tune = tunes[b]",
-           f"    state_all = _zeros(offs[2, {n}])",
-           f"    scratch_all = _zeros(offs[3, {n}])",
-           *_slices(range(n))]
-    for k, slot in enumerate(slots):
-        if (k, "start") in local:
-            out.append(f"    {local[k, 'start']}(D{k}, T{k}, S{k})")
-    # the arrays the step loop views by their layout shapes, allocated in those shapes
-    out += [f"    dim = {layout.dim}",
-            frame.allocate("state", shapes),
-            "    for i in range(n_agents):",
-            "        for d in range(dim):",
-            "            state[0, i, d] = positions[b, i, d]",
-            "            state[1, i, d] = velocities[b, i, d]",
-            *(frame.allocate(name, shapes) for name in ("sat", "leader", "od", "odir", "passed",
-                                                        "radii"))]
-    if _flt(slots):     # the filter's record: active, change, infeasibility, barrier (row 3)
-        out += [frame.allocate("flt", shapes),
-                "    flt[0, 3, 0] = np.nan",
-                "    flt[1, 3, 0] = np.nan"]
-    obstacles = [k for k, s in enumerate(slots) if s.role == "obstacle"]
-    for o, k in enumerate(obstacles):
-        out.append(f"    radii[{o}] = {local[k, 'radius']}(D{k}, T{k})")
-    has = bool(_flt(slots))
-    out += [f"    pw = _power_workspace(ipar[{I_POW_LOOP}], n_agents * max(n_obs, n_agents))",
-            "    sw = (_zeros_int(3 * 64).reshape((3, 64)), _zeros(64))",
-            *frame.fill(has),
-            f"    steps = _call_step(ipar[{I_STEP_LOOP}], frame, {frame.owners(has)})",
-            f"    reason = frame[{frame.reason_slot(has)}]",
-            f"    if reason == {frame.UNFINISHED}:   # a kernel raised: no other kernel reads the row",
-            f"        out_ints[b, {O_REASON}] = reason",
-            "        return"]
-    settling = next(k for k, s in enumerate(slots) if s.role == "settling")
-    metrics = [k for k, s in enumerate(slots) if s.role == "metric"]
-    out += [f"    settled = {local[settling, 'done']}(D{settling}, T{settling}, S{settling}) "
-            f"and reason < 0",
-            f"    out_values[b, 0] = ({local[settling, 'value']}(D{settling}, T{settling}, "
-            f"S{settling}) if settled else np.nan)"]
-    for m, k in enumerate(metrics):
-        out.append(f"    out_values[b, {1 + m}] = {local[k, 'value']}(D{k}, T{k}, S{k})")
-    out += [f"    out_values[b, {1 + len(metrics)}] = {local[settling, 'partial']}(D{settling}, "
-            f"T{settling}, S{settling})",
-            f"    out_ints[b, {O_SETTLED}] = 1 if settled else 0",
-            f"    out_ints[b, {O_STEPS}] = steps",
-            f"    out_ints[b, {O_REASON}] = reason      # last: the row is finished (no kernel "
-            f"raised)", ""]
-    return out
-
-
-_DRIVERS = '''
-#: (agents, dimension) of the arrays the step loop views by literal shapes
-SHAPE = ({agents}, {dim})
-
-
-@compiled(DRIVER_CACHED)
-def run_batch(counter, positions, velocities, gains, fpar, ipar, offs, data, tunes, out_values,
-              out_ints):
-    """Take candidates one at a time from ``counter`` until none is left; several threads
-    may run this at once on the same arguments (it holds no GIL): a dynamic balance."""
-    if positions.shape[1:] != SHAPE or velocities.shape != positions.shape:
-        raise ValueError("initial states of another shape than the loop's (SHAPE)")
-    batch = positions.shape[0]
-    while True:
-        b = fetch_add(counter, 0, 1)
-        if b >= batch:
-            break
-        simulate_one(b, positions, velocities, gains, fpar, ipar, offs, data, tunes, out_values,
-                     out_ints)
-        if out_ints[b, {O_REASON}] == {UNFINISHED}:      # a kernel raised: start no other row
-            fetch_add(counter, 0, batch)
-'''
-
 _HEADER = '''"""Generated by formation.engine.fast.generate for one composition: do not edit.
 
 {description}
@@ -427,30 +286,56 @@ def step_address():
 
 
 def source(slots: list[Slot], order: str, layout: Layout) -> str:
-    """The generated module's source for ``slots`` in step ``order`` for ``layout``'s agent
-    count and dimension (its arrays' shapes are literals: :func:`frame.layout_shapes`)."""
+    """The generated module's source for ``slots`` in step ``order`` for ``layout``.
+
+    ``slots`` as :func:`~formation.engine.fast.compose.compose` gives them, or in an
+    arrangement's order (:func:`formation.engine.fast.arrange.arrange`: the same source).
+    The shapes :func:`~formation.engine.fast.arrange.arrange` keeps literal are written in
+    (:func:`frame.layout_shapes`); obstacles beyond its threshold run in group loops.
+    """
+    arrangement = arrange(slots, layout)
+    slots = arrangement.slots
     dim = layout.dim
-    shapes = frame.layout_shapes(layout.agents, dim, layout.obstacles)
-    imports, local = _imports(slots)
-    description = "\n".join(f"{s.label}: {type(s.component).__module__}."
-                            f"{type(s.component).__qualname__}" for s in slots)
-    parts = [_HEADER.format(description=description), *imports, "", ""]
+    agents = layout.agents if arrangement.literal_agents else "n_agents"
+    shapes = frame.layout_shapes(agents, dim, "n_obs" if arrangement.looped else layout.obstacles)
+    imports, local = _imports(arrangement)
+    parts = [_HEADER.format(description=_description(arrangement)), *imports, "", ""]
     # each builder writes its phases as functions, whose bodies are spliced into the step
     # loop where it calls them (formation.engine.fast.splice)
-    phases = (_context(slots, local, dim) + _control(slots, local, dim)
+    phases = (context_phase(arrangement, local, dim) + _control(slots, local, dim)
               + _propagate(slots, local) + _observe(slots, local))
     body = _RUN_PAPER if order == "paper" else _RUN_STANDARD
-    has = bool(_flt(slots))
+    extra = _extras(arrangement)
+    has = "flt" in extra
     calls = dict(flt0=", flt[0]" if has else "",
                  flt1=", flt[1]" if has else "",
                  advance_flt="\n        _advance_rows(flt)" if has else "")
     run = (_RUN_HEAD + body).format(order=order, F_DT=F_DT, I_STEPS=I_STEPS,
-                                    REASON=frame.reason_slot(has),
-                                    frame="\n".join(frame.read(has, shapes)),
-                                    views="\n".join(_slices(range(len(slots)))), **calls)
+                                    REASON=frame.reason_slot(extra),
+                                    frame="\n".join(frame.read(extra, frame.literal(shapes))),
+                                    views="\n".join(_slices(range(arrangement.fixed))), **calls)
     parts.append(splice_calls(run, {p.name: p for p in phases}))
-    parts += [""] + _simulate_one(slots, local, layout, shapes)
-    parts.append(_DRIVERS.format(O_REASON=O_REASON, UNFINISHED=frame.UNFINISHED,
-                                 agents=layout.agents, dim=dim))
+    parts += [""] + simulate_one(arrangement, local, shapes, extra)
+    parts.append(drivers(arrangement))
     parts.append(_STEP_ADDRESS)
     return _drop_unused_views("\n".join(parts))
+
+
+def _extras(arrangement: Arrangement) -> tuple[str, ...]:
+    """The frame's optional rows (:data:`frame.OPTIONAL`) this composition's loop reads."""
+    return (("flt",) if _flt(arrangement.slots) else ()) + (("lead",) if arrangement.looped
+                                                            else ())
+
+
+def _description(arrangement: Arrangement) -> str:
+    """The generated module's docstring: the written-out slots, then the obstacle groups (by
+    kind: the source does not depend on how many)."""
+    lines = [f"{s.label}: {type(s.component).__module__}.{type(s.component).__qualname__}"
+             for s in arrangement.slots[:arrangement.fixed]]
+    for g, group in enumerate(arrangement.groups):
+        kind = type(arrangement.slots[group.first].component)
+        lines.append(f"obstacle group {g}: {kind.__module__}.{kind.__qualname__}, a loop over "
+                     f"its members (their count and places read at run time)")
+    if not arrangement.literal_agents:
+        lines.append("agents: their count read at run time")
+    return "\n".join(lines)

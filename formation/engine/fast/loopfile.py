@@ -3,7 +3,7 @@
 :func:`loop_module` writes the source of a composition's loop
 (:func:`formation.engine.fast.generate.source`) to a file in the user's cache
 directory and imports it. The file name covers the composition and its
-layout (agent count, dimension and obstacles, literals in the source), the
+layout's literal sizes (:mod:`formation.engine.fast.arrange`), the
 source of every module whose code is compiled in (the plug-ins' kernel
 modules and every Python file beside them, :mod:`formation.kernels`'
 helpers, the generator and this module), and numba's, numpy's and Python's
@@ -22,6 +22,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from formation.kernels import Layout
+from formation.engine.fast.arrange import arrange
 from formation.engine.fast.compose import Slot
 from formation.engine.fast.generate import source
 
@@ -84,20 +85,21 @@ def _locked(path: Path):
 
 
 _MODULES: dict[str, object] = {}
-#: composition (every slot's role, kernels and reads; the step order; the layout's agents,
-#: dimension and obstacles) -> module
+#: composition (:meth:`formation.engine.fast.arrange.Arrangement.key`: every written-out
+#: slot's and obstacle group's kernels and reads, the literal sizes; the step order) -> module
 _BY_COMPOSITION: dict[tuple, object] = {}
 
 
 def loop_module(slots: list[Slot], order: str, layout: Layout):
-    """The imported generated module of this composition for ``layout``'s agent count and
-    dimension (written on first use).
+    """The imported generated module of this composition for ``layout`` (written on first use).
+
+    Layouts whose counts the loop reads at run time (beyond the thresholds of
+    :mod:`formation.engine.fast.arrange`) share one module: the same source, the same file.
 
     Returns the module; ``module.LOCK`` is the path of its lock file (held around a first
     compile).
     """
-    composition = (tuple(slot.signature() for slot in slots), order, layout.agents,
-                   layout.dim, layout.obstacles)
+    composition = (arrange(slots, layout).key(), order)
     if composition in _BY_COMPOSITION:     # the source and its digest once per process
         return _BY_COMPOSITION[composition]
     text = source(slots, order, layout)
