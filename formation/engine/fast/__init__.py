@@ -12,8 +12,12 @@ Layout
 ------
 ``compose``       a model -> slots: every component with its kernels and packed numbers
                   (through the public contract; this package names no plug-in)
+``arrange``       what a composition's loop writes out (small counts: literals, one
+                  block per obstacle) and what it loops over at run time (beyond the
+                  thresholds: obstacles in one loop per kind, the agent count)
 ``generate``      a composition -> the source of its step loop (``splice`` pastes its
-                  phases into it)
+                  phases into it; ``context`` writes the obstacle measurements,
+                  ``driver_source`` one candidate's run and the batch driver)
 ``loopfile``      that source written to a content-addressed file in the user's cache,
                   imported; the lock of a first compile
 ``atomics``       what every generated loop imports: options, the atomic counter, helpers
