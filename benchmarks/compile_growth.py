@@ -129,9 +129,10 @@ def main(argv=None) -> int:
         return 0
     from formation.engine.fast import arrange
 
-    print(f"paper composition, empty caches per size; thresholds: unroll up to "
-          f"{args.unroll_obstacles or arrange.UNROLL_OBSTACLES} obstacles, "
-          f"{args.unroll_agents or arrange.UNROLL_AGENTS} agents; "
+    obstacles = arrange.UNROLL_OBSTACLES if args.unroll_obstacles is None else args.unroll_obstacles
+    agents = arrange.UNROLL_AGENTS if args.unroll_agents is None else args.unroll_agents
+    print(f"paper composition, empty caches per size; thresholds: unroll up to {obstacles} "
+          f"obstacles, {agents} agents; "
           f"load average {os.getloadavg()[0]:.2f}")
     print(f"{'what':>10} {'n':>6} {'first result [s]':>17} {'first CPU [s]':>14} "
           f"{'warm [ns/cand-step]':>20}")

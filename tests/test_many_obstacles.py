@@ -169,3 +169,33 @@ def test_ten_thousand_obstacles_run_in_seconds():
     result = formation.simulate(huge, huge.design.initial[None], backend="compiled")
     assert time.perf_counter() - start < 10.0
     assert result.steps[0] > 0
+
+
+@needs_numba
+def test_the_safety_filter_reads_every_grouped_obstacle():
+    # the CBF filter reads the obstacle arrays (O, A) and (O, A, D) of every group
+    scenario = formation.load_scenario("paper-safe", overrides=[cylinders(9, seed=9),
+                                                                f"time.horizon={HORIZON}"])
+    X = designs(scenario, 4, seed=9)
+    assert_same(formation.simulate(scenario, X, backend="compiled"),
+                formation.simulate(scenario, X, backend="numpy"))
+
+
+@needs_numba
+def test_3d_standard_order_with_grouped_fixed_and_moving_obstacles():
+    from test_fast import scenario_3d
+
+    rng = np.random.default_rng(3)
+    items = []
+    for k in range(8):
+        x, y, z = rng.uniform(-50.0, 30.0), rng.uniform(-20.0, 30.0), 0.0
+        if k % 3 == 2:
+            items.append(f"{{kind: moving-circle, start: [{x:.2f}, {y:.2f}, {z}], "
+                         f"velocity: [0.5, -0.3, 0.0], radius: {rng.uniform(1, 5):.2f}}}")
+        else:
+            items.append(f"{{kind: circle, center: [{x:.2f}, {y:.2f}, {z}], "
+                         f"radius: {rng.uniform(1, 5):.2f}}}")
+    scenario = scenario_3d(["obstacles=[" + ", ".join(items) + "]"])
+    X = designs(scenario, 6, seed=3)
+    assert_same(formation.simulate(scenario, X, backend="compiled"),
+                formation.simulate(scenario, X, backend="numpy"))

@@ -37,10 +37,17 @@ I_STEPS, I_HAS_CAP, I_POW_LOOP, I_STEP_LOOP, I_OBSTACLES = 0, 1, 2, 3, 4
 N_I = 5
 
 #: the most obstacles written out one block each; beyond, obstacles run in groups.
-#: Measured (benchmarks/compile_growth.py): a first compile costs about 0.4 s more per
-#: unrolled circle, and the step costs the same in a group from a few obstacles on
+#: Measured on the paper's composition (benchmarks/compile_growth.py, empty caches, CPU
+#: time of a first result on the shared 2-core machine): written out, 25.7 / 31.5 / 42.8 s
+#: for 1 / 4 / 10 obstacles (about 1.9 s per obstacle); in groups 24-29 s for 1 to 200.
+#: The step costs 6 % more in a group at 4 obstacles (792 against 745 ns per candidate-step)
+#: and about 13 % more at one: a handful stays written out, and no count costs more than
+#: 1.25x a single obstacle's first compile
 UNROLL_OBSTACLES = 4
-#: the most agents written into the loop's array shapes; beyond, the count is read at run time
+#: the most agents written into the loop's array shapes; beyond, the count is read at run
+#: time. Literal shapes make the paper's 4-agent step 205 ns instead of 305 (README,
+#: "Performance"); at 16 and 64 agents they neither cost compile time (24-26 s CPU either
+#: way) nor save step time measurably, so beyond 16 one loop serves every agent count
 UNROLL_AGENTS = 16
 
 
