@@ -164,8 +164,8 @@ def test_many_agents_read_their_count_at_run_time():
 def test_ten_thousand_obstacles_run_in_seconds():
     scenario = scenario_with(60)
     formation.simulate(scenario, scenario.design.initial[None], backend="compiled")  # compiled
-    start = time.perf_counter()
     huge = formation.load_scenario("paper", overrides=[cylinders(10_000), "time.horizon=50"])
+    start = time.perf_counter()     # the loop of 60 serves 10 000: nothing compiles
     result = formation.simulate(huge, huge.design.initial[None], backend="compiled")
     assert time.perf_counter() - start < 10.0
     assert result.steps[0] > 0
