@@ -27,13 +27,20 @@ HORIZON = 200.0          # s: keeps the numpy side short
 
 
 def cylinders(n: int, seed: int = 0, moving_every: int = 0) -> str:
-    """An ``obstacles=[...]`` override: the paper's cylinder, then ``n - 1`` of radii 1-8 m,
-    some near the path (avoided, or hit), every ``moving_every``-th a moving circle."""
+    """An ``obstacles=[...]`` override: the paper's cylinder, then ``n - 1`` of radii 1-8 m: up
+    to six near the path (avoided, or hit; none within 30 m of the start), the others 300-900 m
+    off it; every ``moving_every``-th a moving circle."""
     rng = np.random.default_rng(seed)
     items = ["{kind: circle, center: [0.0, 0.0], radius: 20.0}"]
     for k in range(1, n):
-        x, y = rng.uniform(-60.0, 240.0, 2)
         radius = rng.uniform(1.0, 8.0)
+        if k <= 6:
+            x, y = -50.0, -50.0
+            while np.hypot(x + 50.0, y + 50.0) < 30.0 + radius:
+                x, y = rng.uniform(-60.0, 240.0, 2)
+        else:
+            along, across = rng.uniform(-300.0, 300.0), rng.choice([-1, 1]) * rng.uniform(300, 900)
+            x, y = (along - across) / np.sqrt(2.0), (along + across) / np.sqrt(2.0)
         if moving_every and k % moving_every == 0:
             items.append(f"{{kind: moving-circle, start: [{x:.3f}, {y:.3f}], "
                          f"velocity: [{rng.uniform(-1, 1):.3f}, {rng.uniform(-1, 1):.3f}], "
