@@ -111,7 +111,9 @@ def simulate(scenario: Scenario, design=None, record: bool = False,
         with the default backend, a batch of at most
         :data:`formation.engine.backends.SMALL_BATCH` then runs on numpy while the
         compiled step loop is not built yet (seconds, against tens of seconds
-        for a first compile; the same numbers).
+        for a first compile; the same numbers), unless the scenario has more
+        obstacles than :data:`formation.engine.backends.SMALL_LAYOUT_OBSTACLES`
+        (numpy measures them one by one).
 
     Returns
     -------

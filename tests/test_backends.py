@@ -48,6 +48,21 @@ def test_auto_runs_a_small_batch_on_numpy_until_the_driver_is_compiled(monkeypat
     assert isinstance(choose(model, batch=backends.SMALL_BATCH + 1), CompiledBackend)
     assert isinstance(choose(model), CompiledBackend)              # no batch given: compiled
     assert isinstance(choose(model, "compiled", batch=1), CompiledBackend)   # a name decides
+
+
+
+def test_auto_compiles_for_a_small_batch_among_many_obstacles(monkeypatch):
+    # numpy measures obstacles one by one in Python: with many, a first compile is quicker
+    from formation.engine import backends
+    from formation.engine import fast
+
+    many = ", ".join(f"{{kind: circle, center: [{400.0 + 10 * k}, 0.0], radius: 1.0}}"
+                     for k in range(backends.SMALL_LAYOUT_OBSTACLES + 1))
+    model = formation.load_scenario("paper", overrides=[f"obstacles=[{many}]"]).model
+    monkeypatch.delenv("FORMATION_ENGINE", raising=False)
+    monkeypatch.setattr(fast, "ready", lambda m: False)       # as in a fresh environment
+    assert isinstance(choose(model, batch=1), CompiledBackend)
+    assert isinstance(choose(model, "numpy", batch=1), NumpyBackend)
     monkeypatch.setattr(fast, "ready", lambda m: True)
     assert isinstance(choose(model, batch=1), CompiledBackend)
 

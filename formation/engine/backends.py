@@ -12,8 +12,10 @@ one (``"compiled"`` then fails with the components that have no kernel),
 and the environment variable ``FORMATION_ENGINE=numpy`` is the default
 when no name is given. Given the batch, ``"auto"`` also runs numpy when
 the compiled driver is not built yet and the batch is small (at most
-:data:`SMALL_BATCH` candidates): a few simulations on numpy take seconds,
-a first compile tens of seconds, and the results are the same bit for bit. Executors (:mod:`formation.execution.executors`) split a batch
+:data:`SMALL_BATCH` candidates) on a small layout (at most
+:data:`SMALL_LAYOUT_OBSTACLES` obstacles): a few simulations on numpy take
+seconds, a first compile tens of seconds, and the results are the same bit
+for bit. Executors (:mod:`formation.execution.executors`) split a batch
 across processes and call the backend named in each job, so the two
 compose: any backend on any executor.
 """
@@ -29,6 +31,12 @@ from formation.engine.numpy_engine import CandidateParams, Model, Outcome
 NAMES = ("auto", "numpy", "compiled")
 #: the largest batch ``"auto"`` runs on numpy rather than compiling the driver first
 SMALL_BATCH = 16
+#: the most obstacles for which ``"auto"`` runs a small batch on numpy while the compiled
+#: driver is not built: the numpy engine measures obstacles one by one in Python (about
+#: 0.1 ms per obstacle and step on the 2-core machine), so with more of them a first compile
+#: (tens of seconds, announced) is the quicker way to a result (10 000 obstacles: seconds a
+#: step on numpy)
+SMALL_LAYOUT_OBSTACLES = 4
 ALIASES = {"fast": "compiled"}
 """Older names, accepted on input."""
 
@@ -111,7 +119,8 @@ def choose(model: Model, name: str | None = None, threads: int | None = None,
     compiled = CompiledBackend(threads)
     problems = compiled.unsupported(model)
     if not problems:
-        if name == "auto" and batch is not None and batch <= SMALL_BATCH:
+        if (name == "auto" and batch is not None and batch <= SMALL_BATCH
+                and len(model.obstacles) <= SMALL_LAYOUT_OBSTACLES):
             from formation.engine import fast
 
             if not fast.ready(model):
