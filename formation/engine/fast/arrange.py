@@ -123,9 +123,19 @@ def place_of(slot: Slot) -> int:
     return int(slot.key[len("obstacles["):-1])
 
 
-def _shape(slot: Slot) -> tuple:
-    tunables = len(slot.component.tunable_params())
-    return (slot.signature(), len(slot.packed.data), tunables)
+def _shapes(obstacles: list[Slot]) -> list[tuple]:
+    """Each obstacle slot's group key: its kernels' signature, the lengths of its packed
+    numbers and of its tunables (the first two of a class's: its own declarations, found once
+    per class, so that 10 000 obstacles arrange in milliseconds)."""
+    of_class: dict[type, tuple] = {}
+    keys = []
+    for slot in obstacles:
+        cls = type(slot.component)
+        if cls not in of_class:
+            of_class[cls] = (slot.signature(), len(slot.component.tunable_params()))
+        signature, tunables = of_class[cls]
+        keys.append((signature, len(slot.packed.data), tunables))
+    return keys
 
 
 def arrange(slots: list[Slot], layout: Layout, unroll_obstacles: int | None = None,
@@ -148,8 +158,9 @@ def arrange(slots: list[Slot], layout: Layout, unroll_obstacles: int | None = No
         return Arrangement(list(slots), len(slots), (), layout, literal_agents)
     fixed = [s for s in slots if s.role != "obstacle"]
     by_shape: dict[tuple, list[Slot]] = {}
-    for slot in sorted(obstacles, key=place_of):
-        by_shape.setdefault(_shape(slot), []).append(slot)
+    obstacles.sort(key=place_of)
+    for slot, shape in zip(obstacles, _shapes(obstacles)):
+        by_shape.setdefault(shape, []).append(slot)
     ordered, groups = list(fixed), []
     for shape, members in by_shape.items():
         groups.append(ObstacleGroup(len(ordered), tuple(place_of(s) for s in members), shape))
