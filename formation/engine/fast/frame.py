@@ -158,7 +158,8 @@ def allocate(name: str, shapes: dict, indent: str = "    ") -> str:
 
 def read(extra, shapes: dict, indent: str = "    ") -> list[str]:
     """The step loop's lines making its arrays (and ``pw``, ``sw``) from ``frame``; an array
-    named in ``shapes`` (:func:`layout_shapes`) gets that shape, the others the frame's."""
+    named in ``shapes`` (numbers only: :func:`literal` of :func:`layout_shapes`) gets that
+    shape, the others the frame's. ``extra``: the optional rows (:func:`arrays`)."""
     lines = [f"{indent}frame = _view(frame_pointer, ({size(extra)},), np.int64)"]
     for row, (name, dims, dtype, _) in enumerate(arrays(extra)):
         at = row * ROW

@@ -20,11 +20,12 @@ import re
 
 from formation.engine.fast import frame
 from formation.kernels import Layout
-from formation.engine.fast.arrange import (I_HAS_CAP, I_OBSTACLES, I_POW_LOOP, I_STEP_LOOP,
+# ipar's and out_ints' slots, read here and by formation.engine.fast.drivers through this module
+from formation.engine.fast.arrange import (I_HAS_CAP, I_OBSTACLES, I_POW_LOOP, I_STEP_LOOP,  # noqa: F401
                                            I_STEPS, N_I, Arrangement, arrange)
 from formation.engine.fast.compose import Slot
 from formation.engine.fast.context import context_phase
-from formation.engine.fast.driver_source import (O_REASON, O_SETTLED, O_STEPS, flt as _flt,
+from formation.engine.fast.driver_source import (O_REASON, O_SETTLED, O_STEPS, flt as _flt,  # noqa: F401
                                                  simulate_one, slices as _slices, drivers)
 from formation.engine.fast.splice import Phase, splice_calls
 
