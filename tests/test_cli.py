@@ -186,7 +186,7 @@ def test_invalid_set_is_one_line_naming_the_field():
 
 def test_unknown_scenario_is_one_line():
     code, _, err = run("simulate", "no-such-scenario")
-    assert_one_line_error(code, err, "no-such-scenario", "bundled: ", "paper, paper-safe, paper-sensible")
+    assert_one_line_error(code, err, "no-such-scenario", "bundled: ", "paper, paper-lag, paper-safe, paper-sensible")
 
 
 @pytest.mark.parametrize("design, fragment", [("1,x,3", "--design"), ("", "--design"),

@@ -34,9 +34,9 @@ from formation.interfaces.context import StepContext, column
 from formation.interfaces.control import ControllerTerm, GainSchedule, Limits, SafetyFilter, StatefulTerm
 from formation.interfaces.motion import Dynamics, Leader, Obstacle, StatefulDynamics
 from formation.interfaces.observing import FailureCheck, Metric, SettlingMetric
-from formation.interfaces.versions import API_VERSION
+from formation.interfaces.versions import API_VERSION  # noqa: F401  (a number, not a contract)
 
-__all__ = ["API_VERSION", "Component", "Params", "StepContext", "column", "Dynamics", "StatefulDynamics", "Leader", "Obstacle",
+__all__ = ["Component", "Params", "StepContext", "column", "Dynamics", "StatefulDynamics", "Leader", "Obstacle",
            "ControllerTerm", "StatefulTerm", "GainSchedule", "Limits", "SafetyFilter",
            "FailureCheck", "Metric", "SettlingMetric"]
 
