@@ -45,7 +45,7 @@ def loop_for(model: Model):
     slots, problems = compose(model)
     if problems:
         raise ValueError("the fast engine cannot run this model: " + "; ".join(problems)
-                         + " (use engine='numpy')")
+                         + " (use backend=\"numpy\")")
     layout = layout_of(model)
     return loopfile.loop_module(slots, model.order, layout), arrange(slots, layout).slots
 
@@ -109,7 +109,7 @@ def run(model: Model, params: CandidateParams, threads: int | None = None) -> Ou
     """
     if numba is None:
         raise ValueError("the fast engine cannot run this model: numba is not installed "
-                         "(use engine='numpy')")
+                         "(use backend=\"numpy\")")
     limit = max_threads()
     threads = limit if threads is None else int(threads)
     if not 1 <= threads <= limit:
