@@ -131,6 +131,10 @@ def main(argv: list[str] | None = None) -> int:
     _debug = os.environ.get(DEBUG_ENV, "").strip() not in ("", "0")
     _note_compilation()
     _quiet_float_warnings()
+    from formation.cli.command_record import describe
+    from formation.notices import set_command_describer
+
+    set_command_describer(describe)
     return _run(argv)
 
 

@@ -1,4 +1,5 @@
-"""Where the library tells a front end about slow one-off work: compiling the fast path.
+"""Where the library and a front end meet without the library knowing the front end: the
+compile notice, and the description of the command that wrote a run directory.
 
 The first run after installing or changing the package compiles numba's
 kernels (about 40 s) before it simulates anything; later processes load
@@ -45,3 +46,25 @@ def compile_notice(message: str) -> None:
     """Pass ``message`` to the registered callback, if any."""
     if _notice is not None:
         _notice(message)
+
+
+_describer: Callable[[], dict] | None = None
+
+
+def set_command_describer(describer: Callable[[], dict | None] | None):
+    """Register ``describer() -> {"command": str, "params": dict}`` (or ``None`` outside a
+    command): what ``command.json`` records of the command that wrote a run directory. The
+    ``formation`` command registers one that reads its command line; without one the record
+    is ``sys.argv`` and no parameters. Returns the describer registered before."""
+    global _describer
+    previous, _describer = _describer, describer
+    return previous
+
+
+def command_description() -> dict:
+    """``{"command": str, "params": dict}`` of the running command (see
+    :func:`set_command_describer`)."""
+    import sys
+
+    described = _describer() if _describer is not None else None
+    return described if described is not None else {"command": " ".join(sys.argv), "params": {}}

@@ -48,7 +48,7 @@ CONTRACTS = ("formation.interfaces", "formation.params", "formation.optimiser", 
              "formation.errors")
 
 #: The command line's shared helpers (``formation.cli.<name>``): any command may import them.
-CLI_SHARED = ("common", "progress", "validation", "run_files")
+CLI_SHARED = ("common", "progress", "validation", "run_files", "command_record")
 
 #: Modules that are part of one command (``module -> command module``), not commands themselves.
 CLI_PARTS = {"plugins_json": "plugins_cmd"}

@@ -44,54 +44,16 @@ def versions() -> dict[str, str]:
 
 
 def write_command(out: Path) -> Path:
-    """``command.json``: the command line as typed (defaults left out), its parameters, :func:`versions`."""
-    import click
-
+    """``command.json``: the command that wrote ``out`` (as the front end describes it,
+    :func:`formation.notices.command_description`), its parameters, :func:`versions`."""
+    from formation.notices import command_description
     from formation.output import json_ready, write_json
 
-    ctx = click.get_current_context(silent=True)
-    line = " ".join(sys.argv) if ctx is None else command_line(ctx)
-    params = {} if ctx is None else {k: _plain(v) for k, v in ctx.params.items()}
+    described = command_description()
     out.mkdir(parents=True, exist_ok=True)
-    return write_json(out / COMMAND_FILE, json_ready({"command": line, "params": params,
+    return write_json(out / COMMAND_FILE, json_ready({"command": described["command"],
+                                                     "params": described["params"],
                                                      "versions": versions()}))
-
-
-def command_line(ctx) -> str:
-    """``formation optimize paper --method ga --budget 200 --out DIR``: what reproduces ``ctx``."""
-    import shlex
-
-    from click.core import ParameterSource
-
-    words = ctx.command_path.split()
-    for param in ctx.command.params:
-        value = ctx.params.get(param.name)
-        if ctx.get_parameter_source(param.name) in (ParameterSource.DEFAULT, None) or value is None:
-            continue
-        if param.param_type_name == "argument":
-            words.append(str(value))
-            continue
-        flag = max(param.opts, key=len)
-        if getattr(param, "is_flag", False):
-            words += [flag] if value else []
-            continue
-        for item in (value if getattr(param, "multiple", False) else [value]):
-            words += [flag, _word(item)]
-    return " ".join(shlex.quote(w) for w in words)
-
-
-def _plain(value):
-    if isinstance(value, Path):
-        return str(value)
-    if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
-    return value
-
-
-def _word(value) -> str:
-    if isinstance(value, (list, tuple)):
-        return ",".join(repr(v) if isinstance(v, float) else str(v) for v in value)
-    return str(value)
 
 
 def write_simulation_figures(out: Path, scenario, trace, row: dict, label: str = "this design") -> None:
