@@ -357,3 +357,18 @@ def test_every_exception_is_defined_in_errors_and_exported():
                if inspect.isclass(value) and issubclass(value, BaseException)
                and value.__module__ == "formation.errors"]
     assert set(defined) <= set(formation.__all__), set(defined) - set(formation.__all__)
+
+
+def test_the_core_never_imports_click():
+    """The library speaks Python; only the command line (formation.cli) knows click (issue 27)."""
+    found = []
+    for module, path in MODULES.items():
+        if not _is_core(module):
+            continue
+        tree = ast.parse(path.read_text(encoding="utf-8"))
+        for node in ast.walk(tree):
+            names = ([a.name for a in node.names] if isinstance(node, ast.Import)
+                     else [node.module or ""] if isinstance(node, ast.ImportFrom) and not node.level
+                     else [])
+            found += [f"{module}:{node.lineno}" for n in names if n == "click" or n.startswith("click.")]
+    assert not found, "the core imports click: " + ", ".join(found)
