@@ -33,11 +33,15 @@ import argparse
 import math
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
 import formation
 from formation.engine.backends import choose
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from sim_rate import table  # noqa: E402  (beside this file: one table layout for the rate benchmarks)
 
 DEFAULT_DYNAMICS = "double-integrator,unicycle,quadrotor,first-order-lag"
 
@@ -109,15 +113,6 @@ COLUMNS = [("dynamics", "dynamics", "{}"), ("batch", "batch", "{:d}"),
            ("ns_per_agent_step", "ns/agent-step", "{:.1f}"), ("ratio", "vs reference", "{:.2f}x")]
 
 
-def table(rows: list[dict]) -> str:
-    cells = [[head for _, head, _ in COLUMNS]]
-    cells += [[fmt.format(row[key]) for key, _, fmt in COLUMNS] for row in rows]
-    widths = [max(len(r[i]) for r in cells) for i in range(len(COLUMNS))]
-    lines = ["  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in cells]
-    lines.insert(1, "  ".join("-" * w for w in widths))
-    return "\n".join(lines)
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--dynamics", type=parse_list, default=parse_list(DEFAULT_DYNAMICS),
@@ -162,7 +157,7 @@ def main(argv=None) -> int:
         run_batches(scenario, first.design.initial[None], 1)
         print(f"  {name}: first run (compile or cache load) {time.perf_counter() - start:.1f} s")
     rows = measure(scenarios, designs, args.batches, args.rounds)
-    print(table(rows))
+    print(table(rows, COLUMNS))
     reference = args.dynamics[0]
     for row in rows:
         if row["dynamics"] != reference:
