@@ -52,12 +52,30 @@ def _wind(ctx, param, value: str):
               help="Rate of each vehicle's SE3 controller; must divide the scenario's dt.")
 @click.option("--altitude", type=click.FloatRange(min=0.0, min_open=True, max=1e4), default=10.0,
               show_default=True, metavar="M", help="Altitude held by a 2-D scenario's vehicles.")
+@click.option("--drag-feedforward/--no-drag-feedforward", default=True, show_default=True,
+              help="Each vehicle cancels its own modelled drag at its ground velocity (it does "
+                   "not know the wind); the formation's bound then limits the formation "
+                   "command only.")
+@click.option("--disturbance-observer", type=click.FloatRange(min=0.0, max=1e3), default=0.0,
+              show_default=True, metavar="T",
+              help="Each vehicle also cancels what its model misses (wind, model error), "
+                   "estimated from its measured acceleration and low-passed with time constant "
+                   "T seconds; 0 for none.")
+@click.option("--draws", type=click.IntRange(min=1, max=100_000), default=None, metavar="K",
+              help="Fly K draws of the scenario's uncertainty section (the draws formation "
+                   "evaluate simulates) instead of the nominal scenario; prints each draw and "
+                   "the failures.")
+@click.option("--draw-seed", type=click.IntRange(min=0), default=None, metavar="SEED",
+              help="Seed of --draws (default: the section's).")
+@click.option("--jobs", type=click.IntRange(min=1, max=256), default=1, show_default=True,
+              metavar="J", help="Processes flying --draws at once.")
 @set_option
 @click.option("--json", "as_json", is_flag=True, help="Print the result as one JSON object.")
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None,
               metavar="DIR", help="Write result, flown trajectory, scenario and plots to DIR.")
 def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedup, inertia_scale,
-        position_gain_scale, inner_rate, altitude, overrides, as_json, out):
+        position_gain_scale, inner_rate, altitude, drag_feedforward, disturbance_observer, draws, draw_seed, jobs,
+        overrides, as_json, out):
     """Fly a design of SCENARIO on RotorPy multirotors, one vehicle per agent.
 
     The scenario's formation controller (the numpy engine's terms, schedule,
@@ -80,6 +98,7 @@ def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedu
       formation fly paper --design 24.0777,0.0021,66.2946,16.8299,22.0434,50.8013 \\
         --no-aero --attitude-gain-scale 3 --inertia-scale 0.1111 --position-gain-scale 3 --out runs/fly
       formation fly paper --wind constant:3,0,0 --json
+      formation fly paper-lag --draws 16 --draw-seed 7 --jobs 2 --set time.horizon=90
     """
     from formation.flight import fly as fly_design
     from formation.flight.errors import FlightError, require_rotorpy
@@ -94,7 +113,11 @@ def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedu
     settings = FlightSettings(vehicle, wind, aero=aero, attitude_gain_scale=attitude_gain_scale,
                               inner_rate=inner_rate, motor_speedup=motor_speedup,
                               inertia_scale=inertia_scale, position_gain_scale=position_gain_scale,
-                              altitude=altitude)
+                              altitude=altitude, drag_feedforward=drag_feedforward,
+                              disturbance_observer=disturbance_observer)
+    if draws is not None or draw_seed is not None:
+        _fly_draws(loaded, design, settings, draws, draw_seed, jobs, as_json, out)
+        return
     result = fly_design(loaded, design, settings, record=out is not None)
     row = {"scenario": loaded.name, **result.row(0)}
     if out is not None:
@@ -105,6 +128,40 @@ def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedu
         echo_json(row)
     else:
         echo_table(summary_rows(loaded, row, result.flown.units, out))
+
+
+def _fly_draws(loaded, design, settings, draws, seed, jobs, as_json, out) -> None:
+    """``--draws``: every draw flown; a line per draw and the summary (or JSON; ``out/flights.json``)."""
+    from formation.flight.draws import fly_draws
+    from formation.output import write_json
+
+    flown = fly_draws(loaded, design, settings, draws, seed, jobs)
+    document = {"scenario": loaded.name, "flight": flown.rows[0]["flight"] if flown.rows else None,
+                "summary": flown.summary(), "draws": [
+                    {"draw": k, "values": values, **row}
+                    for k, (values, row) in enumerate(zip(flown.values, flown.rows))]}
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        write_json(out / "flights.json", document)
+    if as_json:
+        echo_json(document)
+        return
+    for k, row in enumerate(flown.rows):
+        point_mass = row["point_mass"]
+        click.echo(f"draw {k:3d}  {_outcome(row):28s} settling {format_number(row['settling_time'], 's')}"
+                   f" ({format_number(point_mass['settling_time'], 's')} point mass), closest pair "
+                   f"{format_number(row['min_agent_distance'], 'm')}, clearance "
+                   f"{format_number(row['min_obstacle_distance'], 'm')}")
+    summary = flown.summary()
+    for key, label in (("flown", "flown"), ("point_mass", "point mass")):
+        part = summary[key]
+        click.echo(f"{label}: {part['failures']} of {summary['draws']} failed; settling mean "
+                   f"{format_number(part['mean_settling_time'], 's')}, worst "
+                   f"{format_number(part['worst_settling_time'], 's')}; closest pair "
+                   f"{format_number(part['min_agent_distance'], 'm')}, clearance "
+                   f"{format_number(part['min_obstacle_distance'], 'm')}")
+    if out is not None:
+        click.echo(f"written {out / 'flights.json'}")
 
 
 def summary_rows(scenario, row: dict, units: dict[str, str], out: Path | None) -> list[tuple[str, str]]:
@@ -127,7 +184,10 @@ def summary_rows(scenario, row: dict, units: dict[str, str], out: Path | None) -
                         f", motors x{format_number(flight['motor_speedup'])}"
                         f", inertia x{format_number(flight['inertia_scale'])}"
                         f", position gains x{format_number(flight['position_gain_scale'])}"
-                        f", {format_number(flight['inner_rate'], 'Hz')}"),
+                        f", {format_number(flight['inner_rate'], 'Hz')}"
+                        f", drag feedforward {'on' if flight['drag_feedforward'] else 'off'}"
+                        f", disturbance observer "
+                        f"{format_number(flight['disturbance_observer'], 's') if flight['disturbance_observer'] else 'off'}"),
             ("", "flown  |  point mass"),
             ("outcome", f"{_outcome(row)}  |  {_outcome(point_mass)}")]
     names = [m for m in HEADLINE if m in units] + [m for m in units if m not in HEADLINE]

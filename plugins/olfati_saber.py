@@ -44,8 +44,8 @@ multiplies a velocity, 1/s; the γ pull ``c1 sigma_1(.)`` has magnitude below
 Every β-agent is built from the obstacle plug-in's measurement (core
 distance, outward direction, radius), so any obstacle whose core is a point
 (the built-in ``circle``, a cylinder in 3-D) is projected exactly as in the
-paper. These terms have no compiled kernel: a scenario using them runs on the
-numpy engine.
+paper. Each term has kernels (:mod:`formation.plugins.olfati_saber_kernels`),
+bit-identical to its numpy method, so a flock runs on the compiled backend.
 """
 
 from __future__ import annotations
@@ -56,7 +56,10 @@ from typing import ClassVar
 import numpy as np
 
 from formation.interfaces import ControllerTerm, column
+from formation.kernels import Packed, TermKernels
 from formation.params import Param
+
+_K = "formation.plugins.olfati_saber_kernels:"
 
 
 # -- the paper's building blocks ---------------------------------------------------------
@@ -140,6 +143,12 @@ class OlfatiSaberAlpha(ControllerTerm):
     #: configurations formation.testing checks
     conformance_params: ClassVar = [{}, {"spacing": 3.0, "a": 2.0, "b": 6.0, "bump": 0.5}]
 
+    kernels = TermKernels(accelerate=_K + "alpha", reads=("positions", "velocities"))
+
+    def kernel_pack(self, layout):
+        """``(range_ratio, epsilon, a, b, bump)``; ``spacing`` comes as a tunable."""
+        return Packed(data=[self.range_ratio, self.epsilon, self.a, self.b, self.bump])
+
     def validate(self):
         if self.a > self.b:
             raise ValueError(f"a: expected a <= b = {self.b:g}, got {self.a:g}")
@@ -196,6 +205,12 @@ class OlfatiSaberBeta(ControllerTerm):
     )
     #: configurations formation.testing checks (the kit's circles lie 2 m or more from agents)
     conformance_params: ClassVar = [{"distance": 6.0}, {"distance": 30.0, "bump": 0.5}]
+    kernels = TermKernels(accelerate=_K + "beta", reads=("obstacle_distance", "obstacle_direction",
+                                                         "obstacle_radius", "velocities"))
+
+    def kernel_pack(self, layout):
+        """``(epsilon, bump)``; ``distance`` comes as a tunable."""
+        return Packed(data=[self.epsilon, self.bump])
 
     def acceleration(self, ctx, params):
         eps, h = self.epsilon, self.bump
@@ -236,6 +251,8 @@ class OlfatiSaberGamma(ControllerTerm):
         Param("c1", "m/s^2", "bounded pull towards the leader c1_gamma", role="gain", lower=0.0),
         Param("c2", "1/s", "leader velocity feedback c2_gamma", role="gain", lower=0.0),
     )
+    kernels = TermKernels(accelerate=_K + "gamma", reads=("positions", "leader_position",
+                                                          "velocities", "leader_velocity"))
 
     def acceleration(self, ctx, params):
         offset = ctx.leader_offset                       # q_i - q_r

@@ -8,6 +8,7 @@ import pytest
 import formation
 from formation.engine.backends import CompiledBackend, NumpyBackend, choose
 from formation.execution.executors import InProcess
+from formation.plugins.olfati_saber import OlfatiSaberAlpha
 
 FMINCON = [24.0777, 0.0021, 66.2946, 16.8299, 22.0434, 50.8013]
 
@@ -90,14 +91,32 @@ def test_a_compiled_driver_is_ready():
     scenario = formation.load_scenario("paper")
     fast.warmup(scenario.model)
     assert fast.ready(scenario.model)
-    assert not fast.ready(formation.load_scenario("olfati-vs-paper").model)   # no kernels
+    assert not fast.ready(_numpy_only_model())   # a term without kernels
+
+
+class NumpyOnlyAlpha(OlfatiSaberAlpha):
+    """A third party's copy of the α term that gives no kernels (it runs on numpy)."""
+
+    kernels = None
+
+
+def _numpy_only_model():
+    """``olfati-vs-paper`` with its lattice term replaced by :class:`NumpyOnlyAlpha`."""
+    import copy
+    import dataclasses
+
+    model = formation.load_scenario("olfati-vs-paper").model
+    terms = dict(model.terms)
+    terms["lattice"] = copy.copy(terms["lattice"])
+    terms["lattice"].__class__ = NumpyOnlyAlpha
+    return dataclasses.replace(model, terms=terms)
 
 
 def test_a_model_without_kernels_falls_back_or_is_refused_by_name():
-    model = formation.load_scenario("olfati-vs-paper").model
+    model = _numpy_only_model()
     assert CompiledBackend().unsupported(model)
     assert isinstance(choose(model), NumpyBackend)
-    with pytest.raises(ValueError, match="OlfatiSaberAlpha has no kernels"):
+    with pytest.raises(ValueError, match="NumpyOnlyAlpha has no kernels"):
         choose(model, "compiled")
 
 
@@ -106,5 +125,3 @@ def test_the_backend_travels_with_the_job_to_any_executor():
     compiled = formation.simulate(scenario, FMINCON, executor=InProcess(), backend="compiled")
     numpy = formation.simulate(scenario, FMINCON, executor=InProcess(), backend="numpy")
     assert compiled.settling_time[0] == numpy.settling_time[0] == pytest.approx(34.0)
-    with pytest.raises(ValueError, match="compiled backend cannot run"):
-        formation.simulate(formation.load_scenario("olfati-vs-paper"), None, backend="compiled")

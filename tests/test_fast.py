@@ -68,17 +68,27 @@ def assert_identical(a, b):
 
 # -- agreement with the numpy engine ----------------------------------------------
 
-#: bundled scenarios whose components have no kernels (they run on numpy)
-NUMPY_ONLY = {"olfati-vs-paper"}
+#: bundled scenarios whose components have no kernels (they run on numpy): none
+NUMPY_ONLY: set = set()
 
 
 @needs_numba
-def test_every_other_bundled_scenario_runs_compiled():
+def test_every_bundled_scenario_runs_compiled():
     models = {name: formation.load_scenario(name).model for name in formation.bundled_names()}
-    assert {name for name, model in models.items() if not fast.supports(model)} == NUMPY_ONLY
-    reasons = fast.unsupported(models["olfati-vs-paper"])
-    assert any("terms.lattice" in line and "OlfatiSaberAlpha has no kernels" in line
-               for line in reasons)
+    assert {name: fast.unsupported(model) for name, model in models.items()
+            if not fast.supports(model)} == {}
+
+
+def test_every_built_in_component_declares_kernels():
+    """README's promise: every built-in plug-in but the optimisers runs on the compiled
+    backend (the conformance kit checks each one's kernels against its numpy methods)."""
+    from formation.registry import GROUPS, registry
+
+    built_in = [(group, entry) for group in GROUPS if group != "optimisers"
+                for entry in registry().entries(group) if entry.distribution == "formation-toolkit"]
+    assert len(built_in) > 30
+    assert [f"{group}: {entry.name}" for group, entry in built_in
+            if getattr(entry.load(), "kernels", None) is None] == []
 
 
 @pytest.fixture(scope="module", params=sorted(set(formation.bundled_names()) - NUMPY_ONLY))

@@ -142,3 +142,99 @@ def test_dryden_wind_without_torch_is_one_line(monkeypatch):
     for name in [m for m in sys.modules if m.startswith("rotorpy.wind.dryden")]:
         monkeypatch.delitem(sys.modules, name)
     assert_refused(("fly", "paper", "--wind", "dryden:0,0,0,1,1,1", *SHORT), "needs torch")
+
+
+# -- drag feedforward and draws ---------------------------------------------------------------
+
+@pytest.mark.parametrize("vehicle", ["hummingbird", "crazyflie"])
+def test_the_drag_feedforward_is_rotorpys_own_aerodynamic_force(vehicle):
+    """aero_force equals RotorPy's body wrench with aerodynamics on minus off, in the world frame."""
+    import importlib
+
+    from rotorpy.vehicles.multirotor import Multirotor
+    from scipy.spatial.transform import Rotation
+
+    from formation.flight.fleet import aero_force
+
+    params = importlib.import_module(f"rotorpy.vehicles.{vehicle}_params").quad_params
+    with_aero, without = Multirotor(params, aero=True), Multirotor(params, aero=False)
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        rotation = Rotation.from_euler("xyz", rng.normal(0.0, 0.3, 3))
+        state = {"q": rotation.as_quat(), "v": rng.normal(0.0, 5.0, 3), "w": rng.normal(0.0, 1.0, 3),
+                 "rotor_speeds": rng.uniform(400.0, 600.0, 4)}
+        body = rotation.as_matrix().T @ state["v"]
+        on = with_aero.compute_body_wrench(state["w"], state["rotor_speeds"], body)[0]
+        off = without.compute_body_wrench(state["w"], state["rotor_speeds"], body)[0]
+        expected = rotation.as_matrix() @ (on - off)
+        assert np.linalg.norm(expected) > 1e-3
+        np.testing.assert_allclose(aero_force(with_aero, state), expected, rtol=1e-12, atol=1e-15)
+
+
+def test_drag_feedforward_keeps_the_hummingbird_on_the_leaders_speed():
+    """At 7 m/s the Hummingbird's drag is ~3.7 m/s^2, beyond the 2 m/s^2 bound: without the
+    feedforward the swarm falls behind the leader, with it it keeps the point mass's pace."""
+    from formation.flight import FlightSettings, WindSpec, fly
+
+    scenario = load_scenario("paper", overrides=["time.horizon=4"])
+    lag = {}
+    for feedforward in (False, True):
+        settings = FlightSettings("hummingbird", WindSpec("none"), aero=True,
+                                  drag_feedforward=feedforward)
+        result = fly(scenario, FMINCON, settings, record=True)
+        flown, point_mass = result.flown.traces[0], result.point_mass.traces[0]
+        steps = min(len(flown.time), len(point_mass.time))
+        lag[feedforward] = float(np.abs(flown.positions[steps - 1] - point_mass.positions[steps - 1]).max())
+    assert lag[True] < 0.25 * lag[False]
+
+
+def test_fly_draws_flies_each_draws_scenario_and_jobs_do_not_change_it():
+    from formation.flight import FlightSettings, WindSpec, fly, fly_draws
+    from formation.scenario.loading import build
+    from formation.scenario.uncertainty import apply_draw
+
+    scenario = load_scenario("paper", overrides=["time.horizon=0.5"])
+    settings = FlightSettings("crazyflie", WindSpec("none"), aero=False)
+    serial = fly_draws(scenario, FMINCON, settings, draws=2, seed=5)
+    parallel = fly_draws(scenario, FMINCON, settings, draws=2, seed=5, jobs=2)
+    assert serial.values == scenario.uncertainty.sample(2, 5) and serial.seed == 5
+    drawn = build(apply_draw(scenario.tree, serial.values[1]), scenario.source)
+    single = fly(drawn, FMINCON, settings).row(0)
+    for rows in (serial.rows, parallel.rows):
+        assert [{k: v for k, v in row.items() if k != "flight"} for row in rows][1] == \
+            {k: v for k, v in single.items() if k != "flight"}
+    assert serial.rows[0]["min_agent_distance"] != serial.rows[1]["min_agent_distance"]
+    summary = serial.summary()
+    assert summary["draws"] == 2 and summary["flown"]["failures"] == 2  # not settled in 0.5 s
+
+
+def test_fly_draws_command_prints_each_draw_and_writes_flights_json(tmp_path):
+    out = tmp_path / "flights"
+    code, text, _ = formation("fly", "paper", "--draws", "2", "--draw-seed", "3", "--no-aero",
+                              "--vehicle", "crazyflie", "--set", "time.horizon=0.3", "--out", str(out))
+    assert code == 0
+    assert text.count("draw ") >= 2 and "flown: 2 of 2 failed" in text
+    document = json.loads((out / "flights.json").read_text())
+    assert document["summary"]["seed"] == 3 and len(document["draws"]) == 2
+    assert document["draws"][0]["values"] != document["draws"][1]["values"]
+
+
+def test_fly_draws_needs_an_uncertainty_section(tmp_path):
+    assert_refused(("fly", "paper", "--draws", "2", "--set", "uncertainty=null"), "uncertainty")
+
+
+def test_the_disturbance_observer_rejects_a_wind_the_drag_model_does_not_know():
+    """In a 3 m/s wind the drag feedforward (at ground speed) is wrong by the wind's drag; the
+    observer's estimate of it brings the flight back to the point mass."""
+    from formation.flight import FlightSettings, WindSpec, fly
+
+    scenario = load_scenario("paper", overrides=["time.horizon=3"])
+    gap = {}
+    for observer in (0.0, 0.2):
+        settings = FlightSettings("hummingbird", WindSpec("constant", (3.0, 0.0, 0.0)), aero=True,
+                                  disturbance_observer=observer)
+        result = fly(scenario, FMINCON, settings, record=True)
+        flown, point_mass = result.flown.traces[0], result.point_mass.traces[0]
+        steps = min(len(flown.time), len(point_mass.time))
+        gap[observer] = float(np.abs(flown.positions[steps - 1] - point_mass.positions[steps - 1]).max())
+    assert gap[0.2] < 0.5 * gap[0.0]

@@ -17,6 +17,16 @@ every formation step, so nothing but the formation controller steers the
 swarm between steps. With an instantaneous attitude loop and no drag the
 vehicle follows the point mass exactly.
 
+With ``drag_feedforward`` the vehicle also cancels its own aerodynamic force,
+as a model-based rotor-drag compensation does (Faessler, Franchi and Scaramuzza,
+RA-L 2018): the feedforward becomes ``u - F_aero / m``, where ``F_aero`` is
+RotorPy's parasitic drag, rotor (H-force) drag and translational lift of the
+vehicle's own parameters at its measured attitude, body rates, rotor speeds and
+ground velocity. The vehicle does not know the wind: in wind the drag of the
+wind itself stays a disturbance the formation controller must reject. The
+formation's acceleration bound then limits the formation command, not the
+thrust spent holding speed against drag.
+
 The attitude loop's speed is scaled by ``attitude_gain_scale`` ``K``: the SE3
 attitude gains become ``kp_att K^2`` and ``kd_att K`` (natural frequency times
 ``K``, damping ratio kept). Gains alone saturate the motors from ``K`` of about 3
@@ -67,6 +77,11 @@ class FlightSettings:
         SE3 controller rate, Hz; the formation's ``dt`` must be a whole number of its steps.
     altitude : float
         Altitude held, m (a 2-D scenario's plane).
+    drag_feedforward : bool
+        Each vehicle cancels its own modelled aerodynamic force at its ground velocity
+        (above); no effect with ``aero`` off.
+    disturbance_observer : float
+        Time constant ``T`` of the disturbance estimate, s (above); 0 for none.
     """
 
     vehicle: str
@@ -78,6 +93,8 @@ class FlightSettings:
     inertia_scale: float = 1.0
     position_gain_scale: float = 1.0
     altitude: float = 10.0
+    drag_feedforward: bool = True
+    disturbance_observer: float = 0.0
 
     def as_dict(self) -> dict:
         return {"vehicle": self.vehicle, "wind": str(self.wind), "aero": self.aero,
@@ -85,7 +102,8 @@ class FlightSettings:
                 "inertia_scale": self.inertia_scale,
                 "position_gain_scale": self.position_gain_scale,
                 "inner_rate": self.inner_rate,
-                "altitude": self.altitude}
+                "altitude": self.altitude, "drag_feedforward": self.drag_feedforward,
+                "disturbance_observer": self.disturbance_observer}
 
 
 def vehicle_params(settings: FlightSettings) -> dict:
@@ -141,6 +159,8 @@ class Fleet:
         self.vehicle = Multirotor(params, control_abstraction="cmd_motor_speeds", aero=settings.aero,
                                   integrator_kwargs=integrator)
         self.controller = SE3Control(params)
+        self.mass = float(params["mass"])
+        self.compensate = bool(settings.drag_feedforward and settings.aero)
         position_scale = float(settings.position_gain_scale)
         self.controller.kp_pos = self.controller.kp_pos * position_scale ** 2
         self.controller.kd_pos = self.controller.kd_pos * position_scale
@@ -150,6 +170,8 @@ class Fleet:
         inner_dt = dt / self.substeps
         self.winds = [[settings.wind.make(inner_dt, settings.altitude) for _ in rows]
                       for rows in positions]
+        self.estimates = [[np.zeros(3) for _ in rows] for rows in positions]
+        """Each vehicle's disturbance estimate, m/s^2, world frame."""
         self.peak_altitude_error = np.zeros(len(positions))
         """Largest altitude deviation of any agent, m, per candidate (B,)."""
         self.rows = np.arange(len(positions))
@@ -166,6 +188,7 @@ class Fleet:
         rows = np.flatnonzero(kept)
         self.states = [self.states[i] for i in rows]
         self.winds = [self.winds[i] for i in rows]
+        self.estimates = [self.estimates[i] for i in rows]
         self.rows = self.rows[rows]
 
     def state(self) -> tuple[np.ndarray, np.ndarray]:
@@ -177,13 +200,20 @@ class Fleet:
     def fly(self, t0: float, acceleration: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Fly one formation step from ``t0`` with ``acceleration`` (B, A, D) held; the new state."""
         h = self.dt / self.substeps
-        for b, (row, winds) in enumerate(zip(self.states, self.winds)):
+        for b, (row, winds, estimates) in enumerate(zip(self.states, self.winds, self.estimates)):
             for a, (start, wind) in enumerate(zip(row, winds)):
-                row[a] = self._track(start, wind, acceleration[b, a], t0, h, self.rows[b])
+                row[a] = self._track(start, wind, estimates[a], acceleration[b, a], t0, h,
+                                     self.rows[b])
         return self.state()
 
-    def _track(self, state: dict, wind, command: np.ndarray, t0: float, h: float, row: int) -> dict:
-        """One vehicle over one formation step: the SE3 loop on the point-mass flat outputs."""
+    def _track(self, state: dict, wind, estimate: np.ndarray, command: np.ndarray, t0: float,
+               h: float, row: int) -> dict:
+        """One vehicle over one formation step: the SE3 loop on the point-mass flat outputs.
+
+        ``estimate`` (3,), the vehicle's disturbance estimate, is updated in place.
+        """
+        observe = self.settings.disturbance_observer > 0
+        blend = 1.0 - np.exp(-h / self.settings.disturbance_observer) if observe else 0.0
         r0, v0 = state["x"].copy(), state["v"].copy()
         u = np.zeros(3)
         u[:self.dim] = command
@@ -195,10 +225,45 @@ class Fleet:
                     "yaw_ddot": 0.0}
             if hold:
                 flat["x"][2], flat["x_dot"][2] = self.settings.altitude, 0.0
+            modelled = aero_force(self.vehicle, state) / self.mass if self.compensate else 0.0
+            flat["x_ddot"] = flat["x_ddot"] - modelled - estimate
+            if observe:
+                modelled = modelled + self._thrust_and_gravity(state)
+                before = state["v"].copy()
             state["wind"] = wind.update(t0 + tau, state["x"])
             control = self.controller.update(t0 + tau, state, flat)
             state = self.vehicle.step(state, control, h)
+            if observe:
+                estimate += blend * ((state["v"] - before) / h - modelled - estimate)
             if hold:
                 self.peak_altitude_error[row] = max(self.peak_altitude_error[row],
                                                     abs(state["x"][2] - self.settings.altitude))
         return state
+
+    def _thrust_and_gravity(self, state: dict) -> np.ndarray:
+        """The acceleration the vehicle's rotors and gravity give it, world frame, m/s^2 (3,)."""
+        from scipy.spatial.transform import Rotation
+
+        thrust = self.vehicle.k_eta * float(np.sum(state["rotor_speeds"] ** 2))
+        return Rotation.from_quat(state["q"]).as_matrix()[:, 2] * thrust / self.mass - \
+            np.array([0.0, 0.0, GRAVITY])
+
+
+def aero_force(vehicle, state: dict) -> np.ndarray:
+    """The aerodynamic force RotorPy's ``vehicle`` would feel in still air, world frame, N (3,).
+
+    RotorPy's own terms (``Multirotor.compute_body_wrench`` with aerodynamics on):
+    parasitic drag ``-|v_b| C_D v_b``, rotor drag ``-omega_i K_d v_i`` at each hub
+    (``v_i`` the hub's airspeed, body rates included) and translational lift
+    ``k_h (v_ix^2 + v_iy^2)`` along the body z axis, with the body airspeed ``v_b``
+    the ground velocity seen in the body frame.
+    """
+    from scipy.spatial.transform import Rotation
+
+    rotation = Rotation.from_quat(state["q"]).as_matrix()
+    body_airspeed = rotation.T @ state["v"]
+    hubs = body_airspeed[:, None] + np.cross(state["w"], vehicle.rotor_geometry).T
+    parasitic = -np.linalg.norm(body_airspeed) * (vehicle.drag_matrix @ body_airspeed)
+    rotor = -(vehicle.rotor_drag_matrix @ hubs) @ state["rotor_speeds"]
+    lift = np.array([0.0, 0.0, vehicle.k_h * float(np.sum(hubs[0] ** 2 + hubs[1] ** 2))])
+    return rotation @ (parasitic + rotor + lift)

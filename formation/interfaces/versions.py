@@ -15,7 +15,7 @@ A class that declares nothing is checked by its signatures alone.
 
 from __future__ import annotations
 
-API_VERSION = 2
+API_VERSION = 3
 """The version of the plug-in contracts this formation implements."""
 
 CHANGES: dict[int, tuple[tuple[str, str], ...]] = {
@@ -25,6 +25,9 @@ CHANGES: dict[int, tuple[tuple[str, str], ...]] = {
                           "dynamics' tunables per candidate were added"),
         ("StatefulDynamics", "new: dynamics with internal state per agent "
                              "(step(..., params, internal) -> (r, v, internal))")),
+    3: (("TermKernels.accelerate", "a term with several gains has kernels: accelerate(i, "
+                                   "gain_1, ..., gain_G, data, tune, *reads), one argument per "
+                                   "gain in declaration order (one gain: unchanged)"),),
 }
 """``{version: ((contract method, what changed), ...)}``: what each version changed."""
 

@@ -171,7 +171,9 @@ class TermKernels(_Kernels):
     """A controller term.
 
     ``accelerate(i, gain, data, tune, *reads) -> (ax, ay, az)``: agent ``i``'s
-    contribution (``az`` unused in 2-D), ``gain`` the active mode's gain.
+    contribution (``az`` unused in 2-D), ``gain`` the active mode's gain. A term
+    that declares several gains gets one argument per gain, in declaration order
+    (``accelerate(i, c1, c2, data, tune, *reads)``; plug-in API 3).
     ``prepare(data, tune, *prepare_reads)``, optional: once per step before
     the agents (e.g. fill ``scratch`` with values every agent needs, or
     advance a :class:`~formation.interfaces.StatefulTerm`'s ``state``, which

@@ -152,9 +152,9 @@ class KernelCheckBase:
             return
         self.spec = spec
         self.paths = spec.paths()
-        if self.group == "terms" and len(self.cls.gain_params()) != 1:
-            raise self.fail(f"{self.name} declares kernels but {len(self.cls.gain_params())} "
-                            "gains; a term's accelerate kernel takes exactly one gain, so the "
+        if self.group == "terms" and not self.cls.gain_params():
+            raise self.fail(f"{self.name} declares kernels but no gain; a term's accelerate "
+                            "kernel takes one argument per gain, at least one, so the "
                             "compiled backend cannot use them")
         self.functions = {role: self._import(role, path) for role, path in self.paths.items()}
         getattr(self, f"check_{self.group}")()

@@ -48,7 +48,7 @@ class ContextKernelChecks:
     def term_step(self, packed, work, ctx, params, owns):
         """The loop's control step of a term for every candidate: ``prepare``, then
         ``accelerate`` for each agent; (B, A, D)."""
-        spec, gain = self.spec, self.cls.gain_params()[0].name
+        spec, gains = self.spec, [p.name for p in self.cls.gain_params()]
         dim = ctx.positions.shape[-1]
         got = np.full((BATCH, AGENTS, dim), np.nan)
         for b in range(BATCH):
@@ -59,7 +59,8 @@ class ContextKernelChecks:
             reads = _reads(spec.reads, ctx, b, own, work, DT)
             for i in range(AGENTS):
                 out = self.vector("accelerate", self.call(
-                    "accelerate", i, float(params[gain][b]), packed.data, tune, *reads,
+                    "accelerate", i, *[float(params[g][b]) for g in gains], packed.data, tune,
+                    *reads,
                     writes=own.arrays), 3, "ax, ay, az")
                 got[b, i] = out[:dim]
         return got

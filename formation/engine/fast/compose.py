@@ -43,8 +43,8 @@ class Slot:
     kernels
         Its kernel description.
     packed : formation.kernels.Packed
-    gain : str or None
-        A term's gain parameter.
+    gains : tuple of str
+        A term's gain parameters, in declaration order (its kernel takes one argument each).
     """
 
     role: str
@@ -53,7 +53,7 @@ class Slot:
     component: object
     kernels: object = None
     packed: Packed | None = None
-    gain: str | None = None
+    gains: tuple[str, ...] = ()
 
     def signature(self) -> tuple:
         """What the generated source depends on: the role, kernels and what they read."""
@@ -89,14 +89,13 @@ def _places(model: Model):
 
 def _slot(role: str, label: str, key: str, component, layout: Layout) -> Slot:
     kernels, packed = resolve(component, DESCRIPTIONS[role], layout)
-    gain = None
+    gains = ()
     if role == "term":
-        gains = component.gain_params()
-        if len(gains) != 1:
-            raise NoKernel(f"{type(component).__qualname__} declares {len(gains)} gains; "
-                           f"term kernels take one")
-        gain = gains[0].name
-    return Slot(role, label, key, component, kernels, packed, gain)
+        gains = tuple(p.name for p in component.gain_params())
+        if not gains:
+            raise NoKernel(f"{type(component).__qualname__} declares no gain; a term kernel "
+                           f"takes at least one")
+    return Slot(role, label, key, component, kernels, packed, gains)
 
 
 def compose(model: Model) -> tuple[list[Slot], list[str]]:
@@ -125,18 +124,29 @@ def tune_table(slot: Slot, params: CandidateParams) -> np.ndarray:
     return np.ascontiguousarray(np.stack(columns, axis=1), dtype=np.float64)
 
 
+def gain_columns(slots: list[Slot]) -> list[int]:
+    """The first row of each term's gains in :func:`gains_table`, in term order."""
+    starts, row = [], 0
+    for slot in slots:
+        if slot.role == "term":
+            starts.append(row)
+            row += len(slot.gains)
+    return starts
+
+
 def gains_table(model: Model, slots: list[Slot], params: CandidateParams) -> np.ndarray:
-    """(B, T, modes): every term's gain in every mode."""
+    """(B, G, modes): every term's gains (one row each, terms in order) in every mode."""
     terms = [s for s in slots if s.role == "term"]
     n_modes = len(model.schedule.modes)
-    gains = np.zeros((params.batch, len(terms), n_modes))
-    for k, slot in enumerate(terms):
+    gains = np.zeros((params.batch, sum(len(s.gains) for s in terms), n_modes))
+    for start, slot in zip(gain_columns(slots), terms):
         term_id = slot.label.split(".", 1)[1]
         table = params.gains.get(term_id, {})
-        if slot.gain not in table:
-            raise KeyError(f"no {slot.gain} of term {term_id!r} in the candidate parameters")
-        values = np.asarray(table[slot.gain], dtype=np.float64).reshape(params.batch, -1)
-        gains[:, k, :] = values[:, :n_modes]
+        for offset, name in enumerate(slot.gains):
+            if name not in table:
+                raise KeyError(f"no {name} of term {term_id!r} in the candidate parameters")
+            values = np.asarray(table[name], dtype=np.float64).reshape(params.batch, -1)
+            gains[:, start + offset, :] = values[:, :n_modes]
     return gains
 
 

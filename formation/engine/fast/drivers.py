@@ -299,7 +299,7 @@ def _one_start(model: Model, row: int = 0) -> Model:
 def _probe_params(model: Model, slots) -> CandidateParams:
     """Two candidates with every gain zero (enough to compile the drivers' signatures)."""
     n_modes = len(model.schedule.modes)
-    gains = {s.label.split(".", 1)[1]: {s.gain: np.zeros((2, n_modes))}
+    gains = {s.label.split(".", 1)[1]: {name: np.zeros((2, n_modes)) for name in s.gains}
              for s in slots if s.role == "term"}
     params = CandidateParams(components={}, gains=gains)
     if not gains:

@@ -102,9 +102,12 @@ def _control(slots, local, dim) -> list[Phase]:
     out += ["    for i in range(r.shape[0]):"]
     if not terms:
         out.append("        ax = ay = az = 0.0")
+    row = 0
     for n, k in enumerate(terms):
         reads = _reads(slots[k], k, slots[k].kernels.reads, names)
-        call = f"{local[k, 'accelerate']}(i, G[{n}, mode], D{k}, T{k}{reads})"
+        gains = "".join(f"G[{row + g}, mode], " for g in range(len(slots[k].gains)))
+        row += len(slots[k].gains)
+        call = f"{local[k, 'accelerate']}(i, {gains}D{k}, T{k}{reads})"
         if n == 0:
             out.append(f"        ax, ay, az = {call}")
         else:
