@@ -1,7 +1,10 @@
 """Controller terms of the paper's artificial-potential-field controller.
 
 Each returns its signed contribution to every agent's acceleration, shape
-(B, A, D). Neighbourhoods are all-to-all, as in the paper. The paper's
+(B, A, D). Neighbourhoods are all-to-all, as in the paper, unless an
+inter-agent term is given an ``interaction_range``: a pair farther apart than
+it contributes exactly zero (to the acceleration, its Jacobian and the ring's
+equilibrium), in the numpy methods and the kernels alike. The paper's
 command is ``u = k_ria e_ria - k_via e_via - k_rvl e_rvl - k_vvl e_vvl +
 k_obs e_obs``; the signs are built into the terms below.
 """
@@ -20,6 +23,43 @@ from formation.params import Param
 
 
 _K = "formation.plugins.terms_kernels:"
+
+
+def _range_param():
+    return Param("interaction_range", "m", "pairs farther apart than this do not interact "
+                 "(none: every pair)", None, lower=0.0, lower_open=True, optional=True)
+
+
+def _beyond(ctx, interaction_range):
+    """(B, A, A) bool: pairs farther apart than ``interaction_range`` (an agent and itself
+    included), or ``None`` without a range."""
+    if interaction_range is None:
+        return None
+    return ctx.squared_distances > interaction_range * interaction_range
+
+
+def _squared_range(interaction_range) -> float:
+    """What the kernels compare squared distances with (``inf``: every pair)."""
+    return math.inf if interaction_range is None else interaction_range * interaction_range
+
+
+def _ring_neighbours(radius, agents: int, interaction_range):
+    """``(k, within)`` for the neighbours ``k = 1 .. A - 1`` round a ring of ``radius``:
+    ``within`` (..., A - 1) says whose chord ``2 R sin(pi k / A)`` is within range."""
+    k = np.arange(1, agents)
+    radius = np.asarray(radius, dtype=np.float64)
+    if interaction_range is None:
+        return k, np.ones(radius.shape + (agents - 1,), dtype=bool)
+    chord = 2.0 * radius[..., None] * np.sin(np.pi * k / agents)
+    return k, chord <= interaction_range
+
+
+class _InRange:
+    """What the inter-agent terms share: the range, packed for their kernels."""
+
+    def kernel_pack(self, layout):
+        """``(interaction_range^2,)``, ``inf`` without a range."""
+        return Packed(data=[_squared_range(self.interaction_range)])
 
 
 def _assemble(diagonal=None, pairs=None, shape=None):
@@ -54,7 +94,7 @@ def _pair_jacobian(ctx, pair_blocks, gain):
     return _assemble(diagonal, pairs)
 
 
-class InverseDistanceRepulsion(ControllerTerm):
+class InverseDistanceRepulsion(_InRange, ControllerTerm):
     """Inter-agent repulsion ``+gain * sum_j (r_i - r_j) / |r_i - r_j|^2``.
 
     The ``1/r`` form the paper's published numbers used.
@@ -63,15 +103,23 @@ class InverseDistanceRepulsion(ControllerTerm):
     ----------
     gain : float, m^2/s^2
         Weight (the paper's ``k_ria``).
+    interaction_range : float or None, m
+        Pairs farther apart do not interact (default: every pair, as in the paper).
     """
 
-    params = (Param("gain", "m^2/s^2", "repulsion weight (k_ria)", role="gain", lower=0.0),)
+    params = (Param("gain", "m^2/s^2", "repulsion weight (k_ria)", role="gain", lower=0.0),
+              _range_param())
+    #: configurations formation.testing checks (the kit's agents lie a few metres apart)
+    conformance_params: ClassVar = [{}, {"interaction_range": 3.0}]
 
     kernels = TermKernels(accelerate=_K + "inverse_distance", reads=("positions",))
 
     def acceleration(self, ctx, params):
-        push = np.sum(ctx.relative_positions / ctx.squared_distances[..., None], axis=2)
-        return column(params["gain"]) * push
+        contribution = ctx.relative_positions / ctx.squared_distances[..., None]
+        beyond = _beyond(ctx, self.interaction_range)
+        if beyond is not None:
+            contribution = np.where(beyond[..., None], 0.0, contribution)
+        return column(params["gain"]) * np.sum(contribution, axis=2)
 
 
     def jacobian(self, ctx, params):
@@ -79,30 +127,45 @@ class InverseDistanceRepulsion(ControllerTerm):
         d2 = ctx.squared_distances[..., None, None]          # inf on the diagonal: blocks vanish
         outer = d[..., :, None] * d[..., None, :]
         blocks = np.eye(d.shape[-1]) / d2 - 2.0 * outer / d2**2
+        beyond = _beyond(ctx, self.interaction_range)
+        if beyond is not None:
+            blocks = np.where(beyond[..., None, None], 0.0, blocks)
         d_r = _pair_jacobian(ctx, blocks, params["gain"])
         return d_r, np.zeros_like(d_r)
 
     def ring_acceleration(self, radius, agents, params):
-        """Every pair pushes radially by exactly ``1 / (2R)``: ``gain (A - 1) / (2R)``."""
-        return params["gain"] * (agents - 1) / (2.0 * radius)
+        """Every pair pushes radially by exactly ``1 / (2R)``: ``gain (A - 1) / (2R)``
+        (the pairs within range, with one)."""
+        if self.interaction_range is None:
+            return params["gain"] * (agents - 1) / (2.0 * radius)
+        _, within = _ring_neighbours(radius, agents, self.interaction_range)
+        return params["gain"] * np.sum(within, axis=-1) / (2.0 * radius)
 
 
-class UnitVectorRepulsion(ControllerTerm):
+class UnitVectorRepulsion(_InRange, ControllerTerm):
     """Inter-agent repulsion ``+gain * sum_j unit(r_i - r_j)``: the paper's Eq. 3.
 
     Parameters
     ----------
     gain : float, m/s^2
         Weight (the paper's ``k_ria``).
+    interaction_range : float or None, m
+        Pairs farther apart do not interact (default: every pair, as in the paper).
     """
 
-    params = (Param("gain", "m/s^2", "repulsion weight (k_ria)", role="gain", lower=0.0),)
+    params = (Param("gain", "m/s^2", "repulsion weight (k_ria)", role="gain", lower=0.0),
+              _range_param())
+    #: configurations formation.testing checks (the kit's agents lie a few metres apart)
+    conformance_params: ClassVar = [{}, {"interaction_range": 3.0}]
 
     kernels = TermKernels(accelerate=_K + "unit_vector", reads=("positions",))
 
     def acceleration(self, ctx, params):
-        push = np.sum(ctx.relative_positions / ctx.distances[..., None], axis=2)
-        return column(params["gain"]) * push
+        contribution = ctx.relative_positions / ctx.distances[..., None]
+        beyond = _beyond(ctx, self.interaction_range)
+        if beyond is not None:
+            contribution = np.where(beyond[..., None], 0.0, contribution)
+        return column(params["gain"]) * np.sum(contribution, axis=2)
 
 
     def jacobian(self, ctx, params):
@@ -110,39 +173,61 @@ class UnitVectorRepulsion(ControllerTerm):
         dist = ctx.distances[..., None, None]                # inf on the diagonal: blocks vanish
         outer = d[..., :, None] * d[..., None, :]
         blocks = np.eye(d.shape[-1]) / dist - outer / dist**3
+        beyond = _beyond(ctx, self.interaction_range)
+        if beyond is not None:
+            blocks = np.where(beyond[..., None, None], 0.0, blocks)
         d_r = _pair_jacobian(ctx, blocks, params["gain"])
         return d_r, np.zeros_like(d_r)
 
     def ring_acceleration(self, radius, agents, params):
-        """A neighbour ``phi`` round the ring pushes radially by ``sin(phi / 2)``, whatever ``R``."""
-        push = sum(math.sin(math.pi * k / agents) for k in range(1, agents))
-        return params["gain"] * push * np.ones_like(radius)
+        """A neighbour ``phi`` round the ring pushes radially by ``sin(phi / 2)``, whatever ``R``
+        (the neighbours within range)."""
+        if self.interaction_range is None:
+            push = sum(math.sin(math.pi * k / agents) for k in range(1, agents))
+            return params["gain"] * push * np.ones_like(radius)
+        k, within = _ring_neighbours(radius, agents, self.interaction_range)
+        return params["gain"] * np.sum(np.sin(np.pi * k / agents) * within, axis=-1)
 
-class VelocityConsensus(ControllerTerm):
+class VelocityConsensus(_InRange, ControllerTerm):
     """Inter-agent velocity consensus ``-gain * sum_j (v_i - v_j)``.
 
     Parameters
     ----------
     gain : float, 1/s
         Weight (the paper's ``k_via``).
+    interaction_range : float or None, m
+        Pairs farther apart do not interact (default: every pair, as in the paper).
     """
 
-    params = (Param("gain", "1/s", "velocity-consensus weight (k_via)", role="gain", lower=0.0),)
+    params = (Param("gain", "1/s", "velocity-consensus weight (k_via)", role="gain", lower=0.0),
+              _range_param())
+    #: configurations formation.testing checks (the kit's agents lie a few metres apart)
+    conformance_params: ClassVar = [{}, {"interaction_range": 3.0}]
 
-    kernels = TermKernels(accelerate=_K + "consensus", reads=("velocities",))
+    kernels = TermKernels(accelerate=_K + "consensus", reads=("positions", "velocities"))
 
     def acceleration(self, ctx, params):
         v = ctx.velocities
-        spread = np.sum(v[:, :, None, :] - v[:, None, :, :], axis=2)
-        return -column(params["gain"]) * spread
+        difference = v[:, :, None, :] - v[:, None, :, :]
+        beyond = _beyond(ctx, self.interaction_range)
+        if beyond is not None:
+            difference = np.where(beyond[..., None], 0.0, difference)
+        return -column(params["gain"]) * np.sum(difference, axis=2)
 
 
     def jacobian(self, ctx, params):
         batch, agents, dim = ctx.positions.shape
         gain = params["gain"]
-        pairs = np.broadcast_to(column(gain)[..., None, None] * np.eye(dim),
-                                (batch, agents, agents, dim, dim))
-        d_v = _assemble(_identity_blocks(ctx, -agents * gain), pairs)
+        beyond = _beyond(ctx, self.interaction_range)
+        if beyond is None:
+            pairs = np.broadcast_to(column(gain)[..., None, None] * np.eye(dim),
+                                    (batch, agents, agents, dim, dim))
+            d_v = _assemble(_identity_blocks(ctx, -agents * gain), pairs)
+            return np.zeros_like(d_v), d_v
+        within = (~beyond).astype(np.float64)                # an agent and itself: beyond
+        pairs = (column(gain) * within)[..., None, None] * np.eye(dim)
+        neighbours = np.sum(within, axis=2)                  # (B, A)
+        d_v = _assemble(_identity_blocks(ctx, -gain[:, None] * neighbours), pairs)
         return np.zeros_like(d_v), d_v
 
     def ring_acceleration(self, radius, agents, params):

@@ -18,8 +18,9 @@ from formation.kernels.npmath import array_power, whole_power_of
 
 
 @kernel
-def _repulsion(unit, gain, i, r):
-    """Inverse-distance (or unit-vector) repulsion of agent ``i`` from every other agent."""
+def _repulsion(unit, gain, i, r, reach2):
+    """Inverse-distance (or unit-vector) repulsion of agent ``i`` from every other agent
+    within ``sqrt(reach2)`` (``inf``: all)."""
     three = r.shape[1] == 3
     rx, ry = r[i, 0], r[i, 1]
     rz = r[i, 2] if three else 0.0
@@ -36,6 +37,8 @@ def _repulsion(unit, gain, i, r):
             d2 += dy * dy
             if three:
                 d2 += dz * dz
+        if d2 > reach2:                 # beyond the range (an agent and itself too): exactly 0
+            continue
         if unit:
             d2 = math.sqrt(d2)
         px += dx / d2
@@ -48,24 +51,38 @@ def _repulsion(unit, gain, i, r):
 @kernel
 def inverse_distance(i, gain, data, tune, positions):
     """:class:`InverseDistanceRepulsion`: ``gain sum_j (r_i - r_j) / |r_i - r_j|^2``."""
-    return _repulsion(False, gain, i, positions)
+    return _repulsion(False, gain, i, positions, data[0])
 
 
 @kernel
 def unit_vector(i, gain, data, tune, positions):
     """:class:`UnitVectorRepulsion`: ``gain sum_j (r_i - r_j) / |r_i - r_j|``."""
-    return _repulsion(True, gain, i, positions)
+    return _repulsion(True, gain, i, positions, data[0])
 
 
 @kernel
-def consensus(i, gain, data, tune, velocities):
-    """:class:`VelocityConsensus`: ``-gain sum_j (v_i - v_j)``."""
-    v = velocities
+def consensus(i, gain, data, tune, positions, velocities):
+    """:class:`VelocityConsensus`: ``-gain sum_j (v_i - v_j)`` over the pairs within range."""
+    v, r, reach2 = velocities, positions, data[0]
     three = v.shape[1] == 3
     vx, vy = v[i, 0], v[i, 1]
     vz = v[i, 2] if three else 0.0
     px = py = pz = 0.0
+    ranged = reach2 < np.inf
     for j in range(v.shape[0]):
+        if ranged:
+            if j == i:
+                continue
+            dx = r[i, 0] - r[j, 0]
+            dy = r[i, 1] - r[j, 1]
+            d2 = 0.0
+            d2 += dx * dx
+            d2 += dy * dy
+            if three:
+                dz = r[i, 2] - r[j, 2]
+                d2 += dz * dz
+            if d2 > reach2:
+                continue
         px += vx - v[j, 0]
         py += vy - v[j, 1]
         if three:
