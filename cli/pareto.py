@@ -18,13 +18,17 @@ from formation.cli.validation import PYMOO_SEED, declared
 @click.option("--objectives", default=None,
               help="Comma-separated metrics (default: the scenario's objective.objectives), "
                    "e.g. settling_time,obstacle_clearance.")
-@click.option("--budget", type=click.IntRange(min=2), default=10_000, show_default=True)
-@click.option("--seed", type=PYMOO_SEED, default=0, show_default=True)
+@click.option("--budget", type=click.IntRange(min=2), default=10_000, show_default=True,
+              help="Simulations per seed: the extremes' searches, "
+                   "NSGA-II and the refinement share it.")
+@click.option("--seed", type=PYMOO_SEED, default=0, show_default=True,
+              help="Seed of every random draw (the first seed with --seeds).")
 @click.option("--seeds", type=click.IntRange(min=1, max=1000), default=1, show_default=True,
               help="Run seeds SEED .. SEED+K-1; report the spread of the front's ends and "
                    "hypervolume (one shared reference point) and the union front.")
 @click.option("--pop-size", type=click.IntRange(min=4), default=100, show_default=True,
-              callback=declared("ga", "pop_size"))
+              callback=declared("ga", "pop_size"),
+              help="NSGA-II's population: designs per generation.")
 @click.option("--constraint", "constraints", multiple=True, metavar="METRIC>=VALUE",
               help="A floor or ceiling on a metric (e.g. obstacle_clearance>=3). Repeatable.")
 @click.option("--init-from", "init_from", multiple=True, type=click.Path(exists=True, file_okay=False),

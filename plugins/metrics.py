@@ -32,8 +32,14 @@ def formation_velocity_error(velocities: np.ndarray, leader_velocity: np.ndarray
     # contiguous copies make every candidate's sum the same alone or batched.
     pair = np.ascontiguousarray(velocities[..., upper_i, :] - velocities[..., upper_j, :])
     spread = np.sqrt(np.sum(pair**2, axis=(-2, -1)))
+    return spread + leader_velocity_error(velocities, leader_velocity)
+
+
+def leader_velocity_error(velocities: np.ndarray, leader_velocity: np.ndarray) -> np.ndarray:
+    """The lag part of :func:`formation_velocity_error` alone, ``sqrt(sum_i |v_i - v_vl|^2)``:
+    O(A) where the pairs are O(A^2), for large swarms. Shapes as there."""
     lag = np.ascontiguousarray(velocities - leader_velocity[..., None, :])
-    return spread + np.sqrt(np.sum(lag**2, axis=(-2, -1)))
+    return np.sqrt(np.sum(lag**2, axis=(-2, -1)))
 
 
 def _error_scratch(layout) -> int:
@@ -112,6 +118,10 @@ class HoldBandSettling(SettlingMetric):
         How long ``E`` must stay inside the band.
     trigger : {"gain-switch", "obstacle-passed"}
         What starts the clock.
+    velocity_error : {"formation", "leader"}
+        ``E``: the paper's :func:`formation_velocity_error` (every pair's velocity
+        difference and every agent's lag behind the leader, O(A^2) a step), or the lag
+        alone, :func:`leader_velocity_error` (O(A), for large swarms).
     """
 
     result_name = "settling_time"
@@ -120,10 +130,13 @@ class HoldBandSettling(SettlingMetric):
         Param("hold", "s", "time the error must stay in the band", 5.0, lower=0.0),
         Param("trigger", "-", "what starts the clock", "gain-switch", kind="str",
               choices=("gain-switch", "obstacle-passed")),
+        Param("velocity_error", "-", "the error the band is on: every pair and the leader's "
+              "lag, or the lag only", "formation", kind="str", choices=("formation", "leader")),
     )
     #: configurations formation.testing checks
     conformance_params: ClassVar = [{}, {"hold": 1.0, "trigger": "obstacle-passed"},
-                                    {"hold": 0.0, "tolerance": 0.5}]
+                                    {"hold": 0.0, "tolerance": 0.5},
+                                    {"velocity_error": "leader", "tolerance": 0.5}]
 
     kernels = SettlingKernels(
         start=_K + "settling_start_hold", value=_K + "settling_value", done=_K + "settling_done",
@@ -132,13 +145,18 @@ class HoldBandSettling(SettlingMetric):
                "sum_workspace"))
 
     def kernel_pack(self, layout):
-        """(tolerance, hold - 1e-9, the clock starts at the gain switch)."""
+        """(tolerance, hold - 1e-9, the clock starts at the gain switch, the error is the
+        leader's lag only)."""
         if self.trigger not in ("gain-switch", "obstacle-passed"):
             raise NoKernel(f"trigger={self.trigger!r}")
-        return Packed([self.tolerance, self.hold - 1e-9, float(self.trigger == "gain-switch")],
-                      state=6, scratch=_error_scratch(layout))
+        leader = self.velocity_error == "leader"
+        return Packed([self.tolerance, self.hold - 1e-9, float(self.trigger == "gain-switch"),
+                       float(leader)], state=6,
+                      scratch=layout.agents * layout.dim if leader else _error_scratch(layout))
 
     def error(self, positions, velocities, leader_position, leader_velocity):
+        if self.velocity_error == "leader":
+            return leader_velocity_error(velocities, leader_velocity)
         return formation_velocity_error(velocities, leader_velocity)
 
     def init_state(self, batch):
@@ -152,8 +170,8 @@ class HoldBandSettling(SettlingMetric):
         state["switch"][newly_switched] = t
         newly_passed = np.isnan(state["passage"]) & ctx.leader_passed
         state["passage"][newly_passed] = t
-        inside = ctx.leader_passed & (formation_velocity_error(ctx.velocities, ctx.leader_velocity)
-                                      < self.tolerance)
+        error = self.error(ctx.positions, ctx.velocities, ctx.leader_position, ctx.leader_velocity)
+        inside = ctx.leader_passed & (error < self.tolerance)
         entering = inside & np.isnan(state["entered"])
         state["entered"][entering] = t
         state["entered"][~inside] = np.nan

@@ -5,7 +5,8 @@ order, nan-propagating minima and maxima).
 The streaming metrics keep their value in ``state[0]`` (and a window's latch
 in ``state[1]``). The settling metrics keep (value, done, gain-switch time,
 passage time, band-entry time, time counted so far) in ``state[0:6]``;
-``data`` = (tolerance, hold - 1e-9, trigger is the gain switch).
+``data`` = (tolerance, hold - 1e-9, trigger is the gain switch[, the error is the lag
+alone]).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from formation.kernels.npmath import nan_max, nan_min, pairwise_sum
 
 VALUE, DONE, SWITCH, PASSAGE, ENTERED, ELAPSED = range(6)
 TOLERANCE, HOLD_SLACK, TRIGGER_SWITCH = range(3)
+LEADER_ONLY = 3          # hold-band settling: the band is on the leader's lag alone
 
 
 # -- settling -------------------------------------------------------------------
@@ -56,6 +58,25 @@ def velocity_error(velocities, leader_velocity, scratch, sum_workspace):
 
 
 @kernel
+def lag_error(velocities, leader_velocity, scratch, sum_workspace):
+    """``leader_velocity_error`` with numpy's summation order (``scratch``: the lag squares)."""
+    v, vl = velocities, leader_velocity
+    n_agents, dim = v.shape
+    three = dim == 3
+    q = 0
+    for i in range(n_agents):
+        x = v[i, 0] - vl[0]
+        scratch[q] = x * x
+        y = v[i, 1] - vl[1]
+        scratch[q + 1] = y * y
+        if three:
+            z = v[i, 2] - vl[2]
+            scratch[q + 2] = z * z
+        q += dim
+    return math.sqrt(0.0 + pairwise_sum(scratch, 0, q, sum_workspace))
+
+
+@kernel
 def settling_start_paper(data, tune, state):
     state[VALUE] = 0.0
     state[DONE] = 0.0
@@ -86,7 +107,11 @@ def paper_update(data, tune, state, dt, mode, leader_passed, velocities, leader_
 def hold_update(data, tune, state, t, mode, leader_passed, velocities, leader_velocity, scratch,
                 sum_workspace):
     """:class:`HoldBandSettling`: from the trigger to the entry of a band held for ``hold`` s."""
-    settled = velocity_error(velocities, leader_velocity, scratch, sum_workspace) < data[TOLERANCE]
+    if data[LEADER_ONLY] != 0.0:
+        error = lag_error(velocities, leader_velocity, scratch, sum_workspace)
+    else:
+        error = velocity_error(velocities, leader_velocity, scratch, sum_workspace)
+    settled = error < data[TOLERANCE]
     if state[SWITCH] != state[SWITCH] and mode > 0:
         state[SWITCH] = t
     if state[PASSAGE] != state[PASSAGE] and leader_passed:

@@ -18,6 +18,7 @@ import numpy as np
 
 from formation.interfaces import ControllerTerm, column
 from formation.kernels import NoKernel, Packed, TermKernels
+from formation.kernels.neighbours import CELL_LIST_MIN_AGENTS, cell_list_size, cell_width
 from formation.kernels.npmath import is_whole_power, whole_power
 from formation.params import Param
 
@@ -55,11 +56,18 @@ def _ring_neighbours(radius, agents: int, interaction_range):
 
 
 class _InRange:
-    """What the inter-agent terms share: the range, packed for their kernels."""
+    """What the inter-agent terms share: the range, packed for their kernels, which visit
+    only the agents of the cells round each agent (:mod:`formation.kernels.neighbours`)
+    when there is a range and enough agents."""
 
     def kernel_pack(self, layout):
-        """``(interaction_range^2,)``, ``inf`` without a range."""
-        return Packed(data=[_squared_range(self.interaction_range)])
+        """``(range^2, cell width, fewest agents for a grid)``, ``inf`` without a range (and
+        then no scratch)."""
+        reach = self.interaction_range
+        if reach is None:
+            return Packed(data=[math.inf, math.inf, CELL_LIST_MIN_AGENTS])
+        return Packed(data=[_squared_range(reach), cell_width(reach), CELL_LIST_MIN_AGENTS],
+                      scratch=cell_list_size(layout.agents, layout.dim))
 
 
 def _assemble(diagonal=None, pairs=None, shape=None):
@@ -112,7 +120,8 @@ class InverseDistanceRepulsion(_InRange, ControllerTerm):
     #: configurations formation.testing checks (the kit's agents lie a few metres apart)
     conformance_params: ClassVar = [{}, {"interaction_range": 3.0}]
 
-    kernels = TermKernels(accelerate=_K + "inverse_distance", reads=("positions",))
+    kernels = TermKernels(accelerate=_K + "inverse_distance", reads=("positions", "scratch"),
+                          prepare=_K + "prepare_cells", prepare_reads=("positions", "scratch"))
 
     def acceleration(self, ctx, params):
         contribution = ctx.relative_positions / ctx.squared_distances[..., None]
@@ -158,7 +167,8 @@ class UnitVectorRepulsion(_InRange, ControllerTerm):
     #: configurations formation.testing checks (the kit's agents lie a few metres apart)
     conformance_params: ClassVar = [{}, {"interaction_range": 3.0}]
 
-    kernels = TermKernels(accelerate=_K + "unit_vector", reads=("positions",))
+    kernels = TermKernels(accelerate=_K + "unit_vector", reads=("positions", "scratch"),
+                          prepare=_K + "prepare_cells", prepare_reads=("positions", "scratch"))
 
     def acceleration(self, ctx, params):
         contribution = ctx.relative_positions / ctx.distances[..., None]
@@ -204,7 +214,8 @@ class VelocityConsensus(_InRange, ControllerTerm):
     #: configurations formation.testing checks (the kit's agents lie a few metres apart)
     conformance_params: ClassVar = [{}, {"interaction_range": 3.0}]
 
-    kernels = TermKernels(accelerate=_K + "consensus", reads=("positions", "velocities"))
+    kernels = TermKernels(accelerate=_K + "consensus", reads=("positions", "velocities", "scratch"),
+                          prepare=_K + "prepare_cells", prepare_reads=("positions", "scratch"))
 
     def acceleration(self, ctx, params):
         v = ctx.velocities

@@ -14,54 +14,88 @@ import math
 import numpy as np
 
 from formation.kernels import kernel
+from formation.kernels.neighbours import build_cells, candidates_at, gather_cells
 from formation.kernels.npmath import array_power, whole_power_of
 
 
 @kernel
-def _repulsion(unit, gain, i, r, reach2):
-    """Inverse-distance (or unit-vector) repulsion of agent ``i`` from every other agent
-    within ``sqrt(reach2)`` (``inf``: all)."""
-    three = r.shape[1] == 3
-    rx, ry = r[i, 0], r[i, 1]
-    rz = r[i, 2] if three else 0.0
-    px = py = pz = 0.0
-    for j in range(r.shape[0]):         # j == i adds (r_i - r_i) / inf, as numpy does
-        dx = rx - r[j, 0]
-        dy = ry - r[j, 1]
-        dz = rz - r[j, 2] if three else 0.0
-        if j == i:
-            d2 = np.inf
-        else:
-            d2 = 0.0
-            d2 += dx * dx
-            d2 += dy * dy
-            if three:
-                d2 += dz * dz
-        if d2 > reach2:                 # beyond the range (an agent and itself too): exactly 0
-            continue
-        if unit:
-            d2 = math.sqrt(d2)
-        px += dx / d2
-        py += dy / d2
+def prepare_cells(data, tune, positions, scratch):
+    """Once a step, for a term with a range: the cell list of :mod:`formation.kernels.neighbours`
+    (``data`` = (range^2, cell width, fewest agents for a grid); no scratch without a range)."""
+    if scratch.shape[0] > 0:
+        build_cells(positions, data[1], scratch, 0, data[2])
+
+
+@kernel
+def _push(unit, i, j, r, three, reach2):
+    """Pair ``(i, j)``'s repulsion ``(x, y, z)`` and whether it counts (within ``reach2``)."""
+    dx = r[i, 0] - r[j, 0]
+    dy = r[i, 1] - r[j, 1]
+    dz = r[i, 2] - r[j, 2] if three else 0.0
+    if j == i:                          # (r_i - r_i) / inf, as numpy does
+        d2 = np.inf
+    else:
+        d2 = 0.0
+        d2 += dx * dx
+        d2 += dy * dy
         if three:
-            pz += dz / d2
+            d2 += dz * dz
+    if d2 > reach2:                     # beyond the range (an agent and itself too): exactly 0
+        return 0.0, 0.0, 0.0, False
+    if unit:
+        d2 = math.sqrt(d2)
+    return dx / d2, dy / d2, dz / d2, True
+
+
+@kernel
+def _repulsion(unit, gain, i, r, reach2, scratch):
+    """Inverse-distance (or unit-vector) repulsion of agent ``i`` from every other agent
+    within ``sqrt(reach2)`` (``inf``: all): over the cell list's candidates when it was
+    built, else over every ``j``; in ascending ``j`` either way."""
+    three = r.shape[1] == 3
+    px = py = pz = 0.0
+    listed = scratch.shape[0] > 0 and scratch[0] != 0.0
+    count = gather_cells(i, r, scratch, 0) if listed else r.shape[0]
+    at = candidates_at(scratch, 0, r.shape[0], r.shape[1]) if listed else 0
+    for n in range(count):
+        j = int(scratch[at + n]) if listed else n
+        x, y, z, counted = _push(unit, i, j, r, three, reach2)
+        if counted:
+            px += x
+            py += y
+            if three:
+                pz += z
     return gain * px, gain * py, gain * pz
 
 
 @kernel
-def inverse_distance(i, gain, data, tune, positions):
+def inverse_distance(i, gain, data, tune, positions, scratch):
     """:class:`InverseDistanceRepulsion`: ``gain sum_j (r_i - r_j) / |r_i - r_j|^2``."""
-    return _repulsion(False, gain, i, positions, data[0])
+    return _repulsion(False, gain, i, positions, data[0], scratch)
 
 
 @kernel
-def unit_vector(i, gain, data, tune, positions):
+def unit_vector(i, gain, data, tune, positions, scratch):
     """:class:`UnitVectorRepulsion`: ``gain sum_j (r_i - r_j) / |r_i - r_j|``."""
-    return _repulsion(True, gain, i, positions, data[0])
+    return _repulsion(True, gain, i, positions, data[0], scratch)
 
 
 @kernel
-def consensus(i, gain, data, tune, positions, velocities):
+def _within(i, j, r, three, reach2):
+    """Whether pair ``(i, j)``, ``j != i``, lies within ``reach2``."""
+    dx = r[i, 0] - r[j, 0]
+    dy = r[i, 1] - r[j, 1]
+    d2 = 0.0
+    d2 += dx * dx
+    d2 += dy * dy
+    if three:
+        dz = r[i, 2] - r[j, 2]
+        d2 += dz * dz
+    return not d2 > reach2
+
+
+@kernel
+def consensus(i, gain, data, tune, positions, velocities, scratch):
     """:class:`VelocityConsensus`: ``-gain sum_j (v_i - v_j)`` over the pairs within range."""
     v, r, reach2 = velocities, positions, data[0]
     three = v.shape[1] == 3
@@ -69,20 +103,13 @@ def consensus(i, gain, data, tune, positions, velocities):
     vz = v[i, 2] if three else 0.0
     px = py = pz = 0.0
     ranged = reach2 < np.inf
-    for j in range(v.shape[0]):
-        if ranged:
-            if j == i:
-                continue
-            dx = r[i, 0] - r[j, 0]
-            dy = r[i, 1] - r[j, 1]
-            d2 = 0.0
-            d2 += dx * dx
-            d2 += dy * dy
-            if three:
-                dz = r[i, 2] - r[j, 2]
-                d2 += dz * dz
-            if d2 > reach2:
-                continue
+    listed = scratch.shape[0] > 0 and scratch[0] != 0.0
+    count = gather_cells(i, r, scratch, 0) if listed else v.shape[0]
+    at = candidates_at(scratch, 0, r.shape[0], r.shape[1]) if listed else 0
+    for n in range(count):
+        j = int(scratch[at + n]) if listed else n
+        if ranged and (j == i or not _within(i, j, r, three, reach2)):
+            continue
         px += vx - v[j, 0]
         py += vy - v[j, 1]
         if three:

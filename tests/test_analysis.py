@@ -389,3 +389,20 @@ def test_cli_json_with_settling(capsys):
     assert out["simulated_settling_time"] == pytest.approx(4.6)
     assert out["settling"]["fade_time"] == pytest.approx(30.1)
     assert out["slowest_decay_rate"] == pytest.approx(0.34087, rel=1e-4)
+
+
+def test_the_pole_table_shows_each_distinct_pole_once_with_its_multiplicity():
+    """16 poles: a double real pole, two complex pairs (one repeated), singles; every pole is
+    accounted for once, a pair on one row, a repeat as xN (issue 29: 13 rows for 16 poles)."""
+    from formation.analysis.linearise import Mode
+    from formation.analysis.report import _distinct_modes, _pole_text
+
+    poles = ([-0.628, -0.628 * (1 + 1e-12)] + [-1.0 + 2.0j, -1.0 - 2.0j] * 2
+             + [-0.5 + 0.1j, -0.5 - 0.1j] + [-2.0, -3.0, -4.0, -5.0, -6.0, -7.0, -8.0, -9.0])
+    modes = [Mode(complex(p), 0.5, abs(p)) for p in poles]
+    shown = _distinct_modes(modes)
+    counted = sum(count * (2 if abs(m.pole.imag) > 1e-12 else 1) for m, count in shown)
+    assert counted == len(poles) == 16
+    texts = [(_pole_text(m.pole), count) for m, count in shown]
+    assert ("-0.628", 2) in texts and ("-1 ± 2j", 2) in texts and ("-0.5 ± 0.1j", 1) in texts
+    assert len(shown) == 11

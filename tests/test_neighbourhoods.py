@@ -117,3 +117,121 @@ def test_the_ranged_jacobian_is_the_derivative_of_the_ranged_term(cls):
                 down = term.acceleration(_ctx(*shifted), params)[0]
                 numeric[:, :, j, axis] = (up - down) / (2 * step)
         np.testing.assert_allclose(analytic[0], numeric, atol=1e-6)
+
+
+# -- the cell list: an optimisation, never an approximation -------------------------------------
+
+def _kernel_acceleration(term, ctx, gain):
+    """The compiled kernels of ``term`` for candidate 0, agent by agent, after its prepare."""
+    import importlib
+
+    from formation.kernels import Layout
+
+    spec = type(term).kernels
+    paths = spec.paths()
+    load = lambda role: getattr(importlib.import_module(paths[role].split(":")[0]),  # noqa: E731
+                                paths[role].split(":")[1])
+    positions, velocities = ctx.positions[0], ctx.velocities[0]
+    packed = term.kernel_pack(Layout(agents=positions.shape[0], dim=positions.shape[1],
+                                     obstacles=0, dt=0.1))
+    scratch = np.zeros(packed.scratch)
+    tune = np.zeros(0)
+    load("prepare")(packed.data, tune, positions, scratch)
+    args = {"positions": positions, "velocities": velocities, "scratch": scratch}
+    out = np.array([load("accelerate")(i, gain, packed.data, tune,
+                                       *[args[name] for name in spec.reads])
+                    for i in range(positions.shape[0])])
+    return out[:, :positions.shape[1]], scratch
+
+
+@pytest.mark.parametrize("cls", TERMS)
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_cell_list_gives_the_numpy_terms_bit_for_bit(cls, dim):
+    """300 agents (a cell list is built), a range giving each about eight neighbours, some
+    agents piled into one cell and some far away: every agent's acceleration bit for bit."""
+    rng = np.random.default_rng(11 + dim)
+    count = 300
+    side = 37.0 if dim == 2 else 14.0
+    positions = rng.uniform(-side, side, (count, dim))
+    positions[:20] = rng.normal(0.0, 0.3, (20, dim))         # a crowd in one cell
+    positions[-5:] += 1e4                                    # far from everyone
+    velocities = rng.normal(0.0, 1.0, (count, dim))
+    term = cls(interaction_range=3.4 if dim == 2 else 3.0)
+    ctx = _ctx(positions, velocities)
+    got, scratch = _kernel_acceleration(term, ctx, 0.8)
+    assert scratch[0] == 1.0                                  # the grid was used
+    np.testing.assert_array_equal(got, term.acceleration(ctx, {"gain": np.array([0.8])})[0])
+
+
+def test_a_position_that_is_not_finite_falls_back_to_every_pair():
+    rng = np.random.default_rng(5)
+    positions = rng.uniform(-40.0, 40.0, (300, 2))
+    positions[7, 0] = np.nan
+    term = VelocityConsensus(interaction_range=4.0)
+    ctx = _ctx(positions, rng.normal(0.0, 1.0, (300, 2)))
+    got, scratch = _kernel_acceleration(term, ctx, 1.0)
+    assert scratch[0] == 0.0
+    np.testing.assert_array_equal(got, term.acceleration(ctx, {"gain": np.array([1.0])})[0])
+
+
+def test_a_big_ranged_swarm_runs_compiled_bit_identical_to_numpy():
+    """289 agents 3 m apart on a grid with the paper's terms limited to 4.5 m (8 neighbours):
+    the compiled loop (cell lists for the terms and the closest pair) and the numpy engine
+    agree on every metric."""
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from neighbours import ranged_overrides
+
+    scenario = formation.load_scenario("paper", overrides=[*ranged_overrides(289, 4.5),
+                                                           "time.horizon=10"])
+    batch = scenario.design.as_batch([FMINCON, [20, 30, 50, 20, 30, 50]])
+    numpy_run = run(scenario.model, scenario.candidate_params(batch))
+    compiled = formation.simulate(scenario, batch, backend="compiled")
+    assert numpy_run.steps.min() > 50
+    for name, values in numpy_run.metrics.items():
+        np.testing.assert_array_equal(compiled.metrics[name], values, err_msg=name)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_closest_pair_through_the_grid_is_the_all_pairs_minimum(dim):
+    """A dense swarm, a sparse one (no two agents in neighbouring cells: every pair visited),
+    a clustered one and one with a nan: the least squared distance of the all-pairs loop."""
+    from formation.kernels.neighbours import _all_pairs_squared, cell_list_size, closest_squared
+
+    rng = np.random.default_rng(20 + dim)
+    dense = rng.uniform(-50.0, 50.0, (400, dim))
+    sparse = np.zeros((300, dim))
+    sparse[:, 0] = np.arange(300) ** 2 * 10.0           # spacing grows along a line
+    clustered = np.vstack([rng.normal(0.0, 0.01, (290, dim)), rng.uniform(-1e5, 1e5, (10, dim))])
+    broken = dense.copy()
+    broken[3, 0] = np.nan
+    work = np.zeros(cell_list_size(400, dim) + 7)
+    for r in (dense, sparse, clustered):
+        expected = min(float(np.sum((r[i] - r[j]) ** 2)) for i in range(len(r))
+                       for j in range(i + 1, len(r)))
+        assert closest_squared(r, work, 7, 256) == _all_pairs_squared(r)
+        assert closest_squared(r, work, 7, 256) == pytest.approx(expected, rel=1e-12)
+    assert np.isnan(closest_squared(broken, work, 7, 256))
+
+
+# -- a third party's term gets the same neighbour search ----------------------------------------
+
+def test_a_third_party_ranged_term_passes_the_conformance_kit():
+    from ranged_cohesion import RangedCohesion
+
+    formation.testing.check_plugin(RangedCohesion, kernels=True)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_a_third_party_ranged_term_on_the_grid_is_its_numpy_method_bit_for_bit(dim):
+    from ranged_cohesion import RangedCohesion
+
+    rng = np.random.default_rng(30 + dim)
+    positions = rng.uniform(-40.0 if dim == 2 else -14.0, 40.0 if dim == 2 else 14.0, (320, dim))
+    ctx = _ctx(positions, np.zeros_like(positions))
+    term = RangedCohesion(radius=3.5)
+    got, scratch = _kernel_acceleration(term, ctx, 0.6)
+    assert scratch[0] == 1.0
+    np.testing.assert_array_equal(got, term.acceleration(ctx, {"gain": np.array([0.6])})[0])

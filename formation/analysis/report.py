@@ -141,12 +141,13 @@ class Analysis:
                                          f"{num(slowest.decay_rate, '1/s')}, damping "
                                          f"{num(slowest.damping)}"
                                          + (f" ({slowest.label})" if slowest.label else "")))
-        rows.append(("poles", f"{len(lin.modes)}; pole  damping  wn (rad/s)  mode"))
-        for m in sorted(lin.modes, key=lambda m: (m.pole.real, m.pole.imag), reverse=True):
-            if m.pole.imag < 0:
-                continue
-            rows.append(("", f"{_pole_text(m.pole):>24}  {m.damping:7.4f}  {m.natural_frequency:9.4g}"
-                             f"  {m.label}"))
+        shown = _distinct_modes(lin.modes)
+        rows.append(("poles", f"{len(lin.modes)} (a complex pair on one row, ±; a repeated "
+                              f"pole once, xN); pole  damping  wn (rad/s)  mode"))
+        for m, count in shown:
+            times = f" x{count}" if count > 1 else ""
+            rows.append(("", f"{_pole_text(m.pole) + times:>28}  {m.damping:7.4f}  "
+                             f"{m.natural_frequency:9.4g}  {m.label}"))
         if lin.internal_states or lin.dropped_internal:
             rows.append(("internal state", f"{len(lin.internal_states)} states of {self.dynamics} "
                                            f"in the linearisation"
@@ -188,7 +189,21 @@ class Analysis:
 def _pole_text(pole: complex) -> str:
     if abs(pole.imag) < 1e-12:
         return f"{pole.real:.6g}"
-    return f"{pole.real:.6g} {'+' if pole.imag >= 0 else '-'} {abs(pole.imag):.6g}j"
+    return f"{pole.real:.6g} ± {abs(pole.imag):.6g}j"
+
+
+def _distinct_modes(modes, tolerance: float = 1e-9) -> list[tuple]:
+    """``(mode, multiplicity)`` per distinct pole, a complex pair once (its upper member),
+    slowest first; poles within ``tolerance`` (relative) of each other are one repeated pole."""
+    upper = sorted((m for m in modes if m.pole.imag >= -1e-12),
+                   key=lambda m: (m.pole.real, m.pole.imag), reverse=True)
+    shown: list[list] = []
+    for m in upper:
+        if shown and abs(m.pole - shown[-1][0].pole) <= tolerance * max(1.0, abs(m.pole)):
+            shown[-1][1] += 1
+        else:
+            shown.append([m, 1])
+    return [(m, count) for m, count in shown]
 
 
 def analyse(scenario, design=None, mode: str | None = None, obstacle_distance: float | None = None,

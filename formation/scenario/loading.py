@@ -46,8 +46,9 @@ TIME = (
     Param("order", "-", "step order: paper (as the published numbers) or standard", "standard",
           kind="str", choices=ORDERS),
 )
-MAX_AGENTS = 1000
-"""Most agents: pairwise arrays grow with agents squared (1000 agents: 16 MB per candidate)."""
+MAX_AGENTS = 4096
+"""Most agents: the numpy engine's pairwise arrays grow with agents squared (4096 agents:
+268 MB per candidate in 2-D); the compiled loop keeps none."""
 AGENTS = (
     Param("count", "-", "number of agents", REQUIRED, kind="int", lower=1, upper=MAX_AGENTS),
     Param("dim", "-", "spatial dimension", 2, kind="int", lower=2, upper=3),

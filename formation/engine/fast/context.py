@@ -98,13 +98,18 @@ def context_phase(arrangement: Arrangement, local: dict, dim: int) -> list[Phase
            f"    {local[leader, 'state']}(D{leader}, t, rl, vl)",
            "    lod = np.inf", "    allp = True", "    clearance = np.inf"]
     out += _obstacles(arrangement, local, dim)
-    out += ["    smallest = np.inf      # sqrt is monotonic: the least square gives the least distance",
-            "    for i in range(n_agents):",
-            "        for j in range(i + 1, n_agents):",
-            "            s = 0.0",
+    # a big swarm's closest pair through a cell list in the sum workspace's tail (the same
+    # least square: a minimum does not depend on the order; formation.kernels.neighbours)
+    out += ["    if n_agents >= _CELL_MIN:",
+            "        smallest = _closest_squared(r, sw[1], 64, _CELL_MIN)",
+            "    else:",
+            "        smallest = np.inf      # sqrt is monotonic: the least square gives the least distance",
+            "        for i in range(n_agents):",
+            "            for j in range(i + 1, n_agents):",
+            "                s = 0.0",
             *(line for d in range(dim)
-              for line in (f"            x = r[i, {d}] - r[j, {d}]", "            s += x * x")),
-            "            smallest = nan_min(smallest, s)",
+              for line in (f"                x = r[i, {d}] - r[j, {d}]", "                s += x * x")),
+            "                smallest = nan_min(smallest, s)",
             "    return lod, allp, math.sqrt(smallest), clearance"]
     return [Phase(out)]
 

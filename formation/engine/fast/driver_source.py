@@ -88,7 +88,7 @@ def simulate_one(arrangement: Arrangement, local: dict, shapes: dict, extra: tup
                 "    flt[1, 3, 0] = np.nan"]
     out += radius_lines(arrangement, local)
     out += [f"    pw = _power_workspace(ipar[{I_POW_LOOP}], n_agents * max(n_obs, n_agents))",
-            "    sw = (_zeros_int(3 * 64).reshape((3, 64)), _zeros(64))",
+            "    sw = (_zeros_int(3 * 64).reshape((3, 64)), _zeros(64 + _cell_list_floats(n_agents, dim)))",
             *frame.fill(extra),
             f"    steps = _call_step(ipar[{I_STEP_LOOP}], frame, {frame.owners(extra)})",
             f"    reason = frame[{frame.reason_slot(extra)}]",

@@ -268,6 +268,9 @@ from formation.engine.fast.atomics import (DRIVER_CACHED, ONE_RUN_INLINE, STEP_C
                                     scalar_loops as _scalar_loops, view as _view,
                                     zeros as _zeros, zeros_bool as _zeros_bool,
                                     zeros_int as _zeros_int)
+from formation.kernels.neighbours import (CELL_LIST_MIN_AGENTS as _CELL_MIN,
+                                          cell_list_floats as _cell_list_floats,
+                                          closest_squared as _closest_squared)
 from formation.kernels.npmath import nan_min
 '''
 
