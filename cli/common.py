@@ -128,8 +128,38 @@ def robust_options(command):
     return command
 
 
+CONNECT_TIMEOUT = 3.0
+"""``--connect-timeout``'s default (s): a scheduler on the network answers well within it."""
+
+WAIT_WORKERS = 60.0
+"""``--wait-workers``' default (s): time to start a worker after the scheduler."""
+
+
+def _keep(ctx, param, value):
+    """Keep a cluster option in ``ctx.meta`` for :func:`open_executor` (commands never see it)."""
+    ctx.meta[f"formation.cluster.{param.name}"] = value
+    return value
+
+
 def executor_options(command):
-    """``--workers N`` (local processes) and ``--scheduler ADDRESS`` (Dask)."""
+    """``--workers N`` (local processes), ``--scheduler ADDRESS`` (Dask) and how to join it:
+    ``--connect-timeout``, ``--wait-workers``, ``--dashboard`` (read by :func:`open_executor`)."""
+    cluster = [
+        click.option("--connect-timeout", type=FiniteFloat(min=0.1, max=3600.0),
+                     default=CONNECT_TIMEOUT, show_default=True, metavar="SECONDS",
+                     expose_value=False, callback=_keep,
+                     help="With --scheduler tcp://: seconds to reach and join the scheduler."),
+        click.option("--wait-workers", type=FiniteFloat(min=0.0, max=86400.0),
+                     default=WAIT_WORKERS, show_default=True, metavar="SECONDS",
+                     expose_value=False, callback=_keep,
+                     help="With --scheduler: seconds to wait for a first worker (at connect, "
+                          "and mid-run once none is left)."),
+        click.option("--dashboard", is_flag=True, expose_value=False, callback=_keep,
+                     help="With --scheduler local:N: serve Dask's dashboard on 127.0.0.1 "
+                          "(off by default)."),
+    ]
+    for option in reversed(cluster):
+        command = option(command)
     command = click.option(
         "--scheduler", default=None, metavar="ADDRESS",
         help="Run on Dask: local:N starts a local cluster of N worker processes, "
@@ -140,11 +170,55 @@ def executor_options(command):
                              "all cores).")(command)
 
 
-def open_executor(workers, scheduler):
-    """The executor of ``--workers`` / ``--scheduler`` (close it when done)."""
-    from formation.execution.executors import make_executor
+def open_executor(workers, scheduler, scenario=None):
+    """The executor of ``--workers`` / ``--scheduler`` (close it when done), warmed for
+    ``scenario``'s step loop when given.
 
-    return make_executor(workers, scheduler)
+    With ``--scheduler``, Dask's own log lines are silenced (``--debug`` shows
+    them) and the cluster's status lines are printed on stderr.
+    """
+    from formation.execution.executors import job_for, make_executor
+
+    ctx = click.get_current_context(silent=True)
+    meta = ctx.meta if ctx is not None else {}
+    if scheduler is not None and not _debugging(ctx):
+        _quiet_dask()
+    executor = make_executor(workers, scheduler,
+                             connect_timeout=meta.get("formation.cluster.connect_timeout",
+                                                      CONNECT_TIMEOUT),
+                             wait_workers=meta.get("formation.cluster.wait_workers", WAIT_WORKERS),
+                             dashboard=bool(meta.get("formation.cluster.dashboard", False)),
+                             say=lambda line: click.echo(f"formation: {line}", err=True))
+    if scenario is not None:
+        import numpy as np
+
+        try:
+            executor.warm(job_for(scenario, np.empty((0, len(scenario.design)))))
+        except BaseException:
+            executor.close()
+            raise
+    return executor
+
+
+def _debugging(ctx) -> bool:
+    import os
+
+    root = ctx.find_root() if ctx is not None else None
+    return bool(root is not None and root.params.get("debug")) or \
+        os.environ.get("FORMATION_DEBUG", "").strip() not in ("", "0")
+
+
+def _quiet_dask() -> None:
+    """Send distributed's log records nowhere: a lost scheduler reaches the user as one line."""
+    import logging
+
+    try:
+        import distributed  # noqa: F401  (configures its loggers when imported)
+    except ImportError:
+        return
+    logger = logging.getLogger("distributed")
+    logger.handlers = [logging.NullHandler()]
+    logger.propagate = False
 
 
 # -- what the optimising commands share (optimize, compare, pareto, reproduce) ---------------

@@ -45,7 +45,7 @@ def compare(scenario, methods, budget, seeds, options, prefilter, robust, draws,
     from formation.studies.compare import compare as run_compare
 
     loaded = load(scenario, overrides)
-    with open_executor(workers, scheduler) as executor:
+    with open_executor(workers, scheduler, loaded) as executor:
         document = run_compare(loaded, methods, budget, seeds, robust, draws, draw_seed,
                                max_failure_rate, prefilter, executor, out,
                                progress=lambda name, seed: Progress(budget, f"{name} seed {seed}"),

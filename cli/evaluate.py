@@ -77,7 +77,7 @@ def evaluate(scenario, designs, draws, draw_seed, metric, cvar_level, workers, s
     names = [name for name, _ in designs] or [None]
     count = draws if draws is not None else getattr(loaded.uncertainty, "draws", "?")
     label = f"evaluate: {len(batch)} design{'s' * (len(batch) > 1)} x {count} draws"
-    with open_executor(workers, scheduler) as executor, stage(label):
+    with open_executor(workers, scheduler, loaded) as executor, stage(label):
         results = run_evaluate(loaded, batch, draws=draws, seed=draw_seed, executor=executor)
     labels = [name or design_label(loaded, d, i) for i, (name, d) in enumerate(zip(names, batch))]
     reports = [report(loaded, label, result, metric, cvar_level)

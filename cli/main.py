@@ -165,7 +165,7 @@ def _note_compilation() -> None:
 
 
 def _run(argv) -> int:
-    from formation.errors import FormationError, PluginFailure, StudyInterrupted
+    from formation.errors import ClusterFailure, FormationError, PluginFailure, StudyInterrupted
 
     try:
         code = formation.main(argv, prog_name="formation", standalone_mode=False)
@@ -179,7 +179,7 @@ def _run(argv) -> int:
         return _interrupted(stop)
     except KeyboardInterrupt:
         return _fail("interrupted", 130)
-    except PluginFailure as exc:
+    except (PluginFailure, ClusterFailure) as exc:
         return _fail(str(exc), FAILURE_EXIT, exc)
     except FormationError as exc:
         return _fail(str(exc), USAGE_EXIT, exc)
@@ -204,13 +204,14 @@ def _interrupted(stop) -> int:
     """SIGINT / SIGTERM stopped a study: the best so far, where it is, how to resume."""
     result = stop.result
     if result is None or result.best_design is None:
-        return _fail(f"interrupted by {stop.name} before any evaluation", stop.exit_code)
+        where = ("; the same command resumes" if stop.out is not None else "")
+        return _fail(f"{stop.what} before any evaluation{where}", stop.exit_code, stop)
     design = ",".join(f"{x:.6g}" for x in result.best_design)
     where = (f"; written to {stop.out}/result.json and best.yaml; the same command resumes"
              if stop.out is not None else "; give --out DIR to keep the records and resume")
-    return _fail(f"interrupted by {stop.name} after {result.evaluations} evaluations; best so far "
+    return _fail(f"{stop.what} after {result.evaluations} evaluations; best so far "
                  f"{result.best_objective:.6g} ({'feasible' if result.feasible else 'not feasible'}) "
-                 f"at {design}{where}", stop.exit_code)
+                 f"at {design}{where}", stop.exit_code, stop)
 
 
 def _discard_stdout() -> None:

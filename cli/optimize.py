@@ -60,7 +60,7 @@ def optimize(scenario, method, budget, seed, options, prefilter, robust, draws, 
 
     validation = validation_option(validate, validate_rounds, validate_add)
     loaded = load(scenario, overrides)
-    with open_executor(workers, scheduler) as executor, Progress(budget, method) as progress:
+    with open_executor(workers, scheduler, loaded) as executor, Progress(budget, method) as progress:
         study = run_optimize(loaded, method, budget, seed, parse_options(options), robust, draws,
                              draw_seed, max_failure_rate, prefilter, executor, out,
                              listeners=[progress], validate=validation, tie_break=tie_break)

@@ -81,7 +81,7 @@ def pareto(scenario, objectives, budget, seed, seeds, pop_size, constraints, ini
 
     loaded = load(scenario, overrides)
     progress = Progress(budget, "pareto")  # per seed: it restarts with each seed
-    with open_executor(workers, scheduler) as executor, progress:
+    with open_executor(workers, scheduler, loaded) as executor, progress:
         report = run_pareto_study(
             loaded, objectives.split(",") if objectives else None, budget, seed, seeds, pop_size,
             constraints, init_from, extreme_method, extreme_share, parse_options(options),

@@ -60,6 +60,8 @@ _EXPORTS = {
     "StudyError": "formation.errors",
     "AnalysisError": "formation.errors",
     "ExecutorError": "formation.errors",
+    "ExecutorLost": "formation.errors",
+    "ClusterFailure": "formation.errors",
     "BudgetExhausted": "formation.errors",
     "NoKernel": "formation.errors",
     "FlightError": "formation.errors",

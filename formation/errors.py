@@ -146,6 +146,11 @@ class ExecutorError(FormationError, ValueError):
     """An executor cannot be set up (a bad --workers or --scheduler, Dask missing)."""
 
 
+class ClusterFailure(FormationError, RuntimeError):
+    """A cluster that joined but cannot run the work: no worker within ``--wait-workers``, or a
+    worker without the toolkit (named by its address). Not bad input: the CLI exits 1."""
+
+
 class PluginFailure(FormationError, RuntimeError):
     """A plug-in raised, or returned an array of the wrong shape, while simulating.
 
@@ -227,3 +232,45 @@ class StudyInterrupted(BaseException):
     @property
     def exit_code(self) -> int:
         return 128 + self.signum
+
+    @property
+    def what(self) -> str:
+        """What stopped the study, as the CLI's line begins."""
+        return f"interrupted by {self.name}"
+
+
+class ExecutorLost(StudyInterrupted):
+    """The executor went away mid-run: the Dask scheduler lost, no worker left, a local worker
+    process killed (``BrokenProcessPool``).
+
+    Handled as an interruption (a ``StudyInterrupted``): the batch in flight is dropped, the
+    batches recorded so far are kept, result.json (``"interrupted": "executor lost"``) and
+    best.yaml are written, and the same command resumes. The CLI exits 1.
+
+    Parameters
+    ----------
+    reason : str
+        What was lost, in one line (``lost the Dask scheduler tcp://...``).
+    """
+
+    def __init__(self, reason: str):
+        BaseException.__init__(self, reason)
+        self.signum = None
+        self.reason = reason
+        self.result = None
+        self.out = None
+
+    def __reduce__(self):
+        return type(self), (self.reason,), self.__dict__
+
+    @property
+    def name(self) -> str:
+        return "executor lost"
+
+    @property
+    def exit_code(self) -> int:
+        return 1
+
+    @property
+    def what(self) -> str:
+        return self.reason

@@ -28,13 +28,14 @@ import dataclasses
 import hashlib
 import json
 import math
+import time
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from formation.engine.numpy_engine import Outcome
-from formation.errors import ExecutorError
+from formation.errors import ExecutorError, ExecutorLost
 
 DASK_HINT = 'the Dask backend needs dask.distributed: pip install "formation-toolkit[dask]"'
 
@@ -104,10 +105,8 @@ _SCENARIOS: dict[str, Any] = {}
 """A worker's scenarios, built once per digest."""
 
 
-def run_job(job: Job, threads: int | None = None) -> Outcome:
-    """Simulate every row of ``job`` on its backend (the function a worker runs)."""
-    from formation.engine.backends import choose
-
+def _scenario_of(job: Job):
+    """``job``'s scenario: its own, else built from its tree once per digest."""
     scenario = job.scenario
     if scenario is None:
         digest = job.digest
@@ -116,6 +115,14 @@ def run_job(job: Job, threads: int | None = None) -> Outcome:
             from formation.scenario.loading import build
 
             scenario = _SCENARIOS[digest] = build(job.tree, job.source)
+    return scenario
+
+
+def run_job(job: Job, threads: int | None = None) -> Outcome:
+    """Simulate every row of ``job`` on its backend (the function a worker runs)."""
+    from formation.engine.backends import choose
+
+    scenario = _scenario_of(job)
     model = scenario.model
     changes = {"settling_cap": job.settling_cap}
     if job.initial_positions is not None:
@@ -189,6 +196,10 @@ class Executor:
     def _map(self, chunks: list[Job]) -> list[Outcome]:
         raise NotImplementedError
 
+    def warm(self, job: Job) -> None:
+        """Load (or compile) ``job``'s step loop where it will run, before the first batch
+        (nothing to do here: the first batch does it)."""
+
     def close(self) -> None:
         """Release workers (nothing to do in process)."""
 
@@ -230,71 +241,183 @@ class ProcessPool(Executor):
         list(self._pool.map(_started, range(workers)))
 
     def _map(self, chunks):
-        return list(self._pool.map(run_job_serial, chunks))
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            return list(self._pool.map(run_job_serial, chunks))
+        except BrokenProcessPool as exc:
+            raise ExecutorLost(f"a worker process of --workers {self.workers} died mid-run "
+                               f"(BrokenProcessPool: {str(exc).strip()[:120]})") from exc
 
     def close(self) -> None:
-        self._pool.shutdown(wait=True, cancel_futures=True)
+        self._pool.shutdown(wait=True, cancel_futures=True)   # a broken pool returns at once
 
 
 class DaskExecutor(Executor):
-    """A Dask cluster: ``local:N`` (a LocalCluster of N processes) or a scheduler address."""
+    """A Dask cluster: ``local:N`` (a LocalCluster of N processes) or ``tcp://HOST:PORT``.
 
-    def __init__(self, scheduler: str, timeout: float = 30.0):
+    Parameters
+    ----------
+    scheduler : str
+        The ``--scheduler`` address, checked before anything connects
+        (:func:`formation.execution.cluster.parse_scheduler`).
+    timeout : float
+        ``--connect-timeout``: seconds to reach and join the scheduler.
+    wait_workers : float
+        ``--wait-workers``: seconds to wait for a first worker (at connect and
+        whenever none is left mid-run).
+    dashboard : bool
+        ``local:N`` only: serve Dask's dashboard (on 127.0.0.1, any free port).
+    say : callable, optional
+        ``say(line)``: told while waiting, how many workers are connected, what
+        warming does (the CLI prints it on stderr).
+    """
+
+    def __init__(self, scheduler: str, timeout: float = 3.0, wait_workers: float = 60.0,
+                 dashboard: bool = False, say=None):
+        from formation.execution import cluster
+
+        address = cluster.parse_scheduler(scheduler)
+        if dashboard and address.kind != "local":
+            raise ExecutorError("--dashboard: only with --scheduler local:N (a running scheduler "
+                                "serves its own)")
         try:
-            from distributed import Client, LocalCluster
+            import distributed
         except ImportError:
             raise ExecutorError(DASK_HINT) from None
-        self._cluster = None
-        if scheduler.startswith("local:"):
-            count = _count(scheduler[len("local:"):], "--scheduler local:N")
-            self._cluster = LocalCluster(n_workers=count, threads_per_worker=1, processes=True,
-                                         host="127.0.0.1", dashboard_address=None,
-                                         silence_logs=40)
-            self._client = Client(self._cluster)
-        elif scheduler.startswith(("tcp://", "tls://", "inproc://")):
-            try:
-                self._client = Client(scheduler, timeout=timeout)
-            except (OSError, TimeoutError) as exc:
-                raise ExecutorError(f"--scheduler: cannot reach {scheduler} ({exc})") from None
-        else:
-            raise ExecutorError(f"--scheduler: expected local:N or tcp://HOST:PORT, got "
-                                f"{scheduler!r}")
-        self._client.run(warm_worker)
+        self._say = say or (lambda line: None)
+        self._cluster, self._client = None, None
+        self.wait_workers = wait_workers
+        self.name = f"dask:{address.text}"
+        try:
+            if address.kind == "local":
+                self._cluster = distributed.LocalCluster(
+                    n_workers=address.count, threads_per_worker=1, processes=True,
+                    host="127.0.0.1", silence_logs=40,
+                    dashboard_address="127.0.0.1:0" if dashboard else None)
+                self._client = distributed.Client(self._cluster)
+            else:
+                self._client = cluster.connect(address, timeout)
+            self._address = address.text
+            workers = cluster.await_workers(self._client, address.text, wait_workers, self._say)
+            from formation import __version__
+
+            cluster.check_workers(self._client, __version__, workers)
+            self._client.run(warm_worker)
+        except BaseException:
+            self.close()
+            raise
         self.workers = max(1, sum(self._client.nthreads().values()))
-        self.name = f"dask:{scheduler}"
+
+    def warm(self, job: Job) -> None:
+        """Build ``job``'s scenario and load (or compile) its step loop on every worker now."""
+        states = self._client.run(loop_state, job)
+        if not states or all(state == "numpy" for state in states.values()):
+            return
+        compiling = sum(state == "compile" for state in states.values())
+        n = len(states)
+        self._say(f"compiling the step loop on {compiling} of {n} workers (cached for later runs) ..."
+                  if compiling else f"loading the step loop on {n} worker{'s' if n != 1 else ''} ...")
+        start = time.perf_counter()
+        self._client.run(warm_job, job)
+        self._say(f"step loop ready on {n} worker{'s' if n != 1 else ''} in "
+                  f"{time.perf_counter() - start:.1f} s")
 
     def _map(self, chunks):
         futures = self._client.map(run_job_serial, chunks, pure=False)
-        return self._client.gather(futures)
+        try:
+            self._await(futures)
+            return self._client.gather(futures)
+        except ExecutorLost:
+            raise
+        except Exception as exc:
+            if any(future.status == "error" for future in futures):
+                raise                   # a task's own error (a plug-in's), not the cluster's
+            raise ExecutorLost(f"lost the Dask scheduler {self._address} mid-run "
+                               f"({type(exc).__name__}: {str(exc).strip()[:120] or 'no message'})"
+                               ) from exc
+        finally:
+            self._client.cancel(futures)
+
+    def _await(self, futures) -> None:
+        """Until every future is done; :class:`ExecutorLost` once no worker is left for
+        ``wait_workers`` seconds."""
+        from distributed import wait
+
+        alone_since = None
+        while True:
+            try:
+                wait(futures, timeout=1.0)
+                return
+            except TimeoutError:
+                pass
+            if self._client.status != "running" or self._client.nthreads():
+                alone_since = None
+                continue
+            alone_since = alone_since or time.monotonic()
+            if time.monotonic() - alone_since > self.wait_workers:
+                raise ExecutorLost(f"no worker left on {self._address} for {self.wait_workers:g} s "
+                                   f"(--wait-workers)")
 
     def close(self) -> None:
-        self._client.close()
-        if self._cluster is not None:
-            self._cluster.close()
+        for part in (self._client, self._cluster):
+            if part is not None:
+                try:
+                    part.close()
+                except Exception:       # a lost scheduler cannot be told goodbye
+                    pass
 
 
-def _count(text: str, option: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        value = 0
-    if value < 1:
-        raise ExecutorError(f"{option}: expected an integer >= 1, got {text!r}")
-    return value
+def loop_state(job: Job) -> str:
+    """On a worker: ``compile`` (the job's step loop is in no cache), ``ready`` or ``numpy``."""
+    from formation.engine import fast
+    from formation.engine.backends import NumpyBackend, choose
+
+    model = _scenario_of(job).model
+    if isinstance(choose(model, job.backend, 1), NumpyBackend) or not fast.supports(model):
+        return "numpy"
+    return "ready" if fast.ready(model) else "compile"
 
 
-def make_executor(workers: int | None = None, scheduler: str | None = None) -> Executor:
+def warm_job(job: Job) -> float:
+    """On a worker: build ``job``'s scenario and load or compile its step loop; the seconds taken."""
+    from formation.engine import fast
+
+    model = _scenario_of(job).model
+    return fast.warmup(model) if fast.available() and fast.supports(model) else 0.0
+
+
+def make_executor(workers: int | None = None, scheduler: str | None = None,
+                  connect_timeout: float = 3.0, wait_workers: float = 60.0,
+                  dashboard: bool = False, say=None) -> Executor:
     """The executor for ``--workers`` / ``--scheduler`` (neither: in process).
+
+    Parameters
+    ----------
+    workers : int, optional
+        Local worker processes.
+    scheduler : str, optional
+        ``local:N`` or ``tcp://HOST:PORT`` (see :class:`DaskExecutor`).
+    connect_timeout, wait_workers : float
+        Seconds to join the scheduler, and to wait for a first worker.
+    dashboard : bool
+        Serve Dask's dashboard (``local:N`` only; off by default).
+    say : callable, optional
+        ``say(line)``: the cluster's status lines.
 
     Raises
     ------
     ExecutorError
+        A bad option, an unreachable scheduler, Dask missing.
+    ClusterFailure
+        No worker joined in time, or a worker lacks the toolkit.
     """
     if workers is not None and scheduler is not None:
         raise ExecutorError("--workers and --scheduler: expected one of them, not both")
     if scheduler is not None:
-        return DaskExecutor(scheduler)
+        return DaskExecutor(scheduler, connect_timeout, wait_workers, dashboard, say)
+    if dashboard:
+        raise ExecutorError("--dashboard: only with --scheduler local:N")
     if workers is not None:
         return ProcessPool(int(workers))
     return InProcess()
-

@@ -205,4 +205,5 @@ def _interrupted_summary(scenario, method, seed, problem, interrupted) -> dict:
             "best_design": best, "best_evaluation": int(problem.best.evaluation),
             "feasible": bool(result.feasible), "objective": problem.spec.metric,
             "wall_time": result.wall_time,
-            "resume": "run the same command again: recorded evaluations are replayed"}
+            "resume": "run the same command again: recorded evaluations are replayed",
+            **({"reason": interrupted.reason} if getattr(interrupted, "reason", None) else {})}
