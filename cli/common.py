@@ -216,9 +216,12 @@ def _quiet_dask() -> None:
         import distributed  # noqa: F401  (configures its loggers when imported)
     except ImportError:
         return
-    logger = logging.getLogger("distributed")
-    logger.handlers = [logging.NullHandler()]
-    logger.propagate = False
+    names = [name for name in logging.root.manager.loggerDict
+             if name.split(".")[0] in ("distributed", "tornado")]
+    for name in {"distributed", *names}:       # each configured logger has handlers of its own
+        logger = logging.getLogger(name)
+        logger.handlers = [logging.NullHandler()]
+        logger.propagate = False
 
 
 # -- what the optimising commands share (optimize, compare, pareto, reproduce) ---------------

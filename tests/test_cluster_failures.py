@@ -56,7 +56,7 @@ def test_a_closed_port_is_one_line_at_once():
     port = _closed_port()
     start = time.monotonic()
     assert_refused(("evaluate", "paper", "--draws", "2", "--scheduler", f"tcp://127.0.0.1:{port}"),
-                   "cannot connect")
+                   "cannot reach it (Connection refused)")
     assert time.monotonic() - start < 5
 
 
@@ -202,7 +202,7 @@ def _assert_kept_as_interrupted(directory, err):
     errors = _errors(err)
     assert len(errors) == 1 and errors[0] == err.splitlines()[-1], err
     assert "the same command resumes" in errors[0]
-    assert "Traceback" not in err and "distributed" not in err.replace("dask", "")
+    assert "Traceback" not in err and "distributed" not in err.replace("dask", ""), err
     summary = json.loads((directory / "result.json").read_text())
     assert summary["interrupted"] == "executor lost"
     assert (directory / "best.yaml").is_file()
@@ -248,10 +248,21 @@ def test_a_killed_pool_process_keeps_the_best_so_far(tmp_path):
 def test_a_local_cluster_serves_no_dashboard_unless_asked():
     from formation.execution.executors import DaskExecutor
 
+    import urllib.error
+    import urllib.request
+
+    def status(cluster):
+        link = cluster._cluster.dashboard_link
+        assert link.startswith("http://127.0.0.1:") and ":8787/" not in link
+        try:
+            return urllib.request.urlopen(link, timeout=10).status
+        except urllib.error.HTTPError as error:
+            return error.code
+
     with DaskExecutor("local:1") as quiet:
-        assert "dashboard" not in quiet._cluster.scheduler.services
+        assert status(quiet) == 404
     with DaskExecutor("local:1", dashboard=True) as shown:
-        assert "127.0.0.1" in shown._cluster.dashboard_link
+        assert status(shown) == 200
 
 
 def test_workers_are_warmed_at_connect_and_said_so(scheduler):

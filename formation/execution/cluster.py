@@ -116,7 +116,7 @@ def probe(address: SchedulerAddress, timeout: float) -> None:
         raise ExecutorError(f"{where}: nothing answered within {timeout:g} s (--connect-timeout); "
                             f"is a Dask scheduler listening there?") from None
     except OSError as exc:
-        raise ExecutorError(f"{where}: cannot connect ({exc.strerror or exc}); "
+        raise ExecutorError(f"{where}: cannot reach it ({exc.strerror or exc}); "
                             f"is a Dask scheduler listening there?") from None
     size = struct.unpack("<Q", header)[0] if len(header) == 8 else 0
     if not 0 < size <= HANDSHAKE_LIMIT:
@@ -189,18 +189,24 @@ def await_workers(client, address: str, seconds: float,
     return workers
 
 
-VERSION_PROBE = "__import__('formation').__version__"
-"""What :func:`check_workers` evaluates on every worker."""
+DISTRIBUTION = "formation-toolkit"
+
+VERSION_PROBE = (f"(__import__('formation'), "
+                 f"__import__('importlib.metadata').metadata.version({DISTRIBUTION!r}))[1]")
+"""What :func:`check_workers` evaluates on every worker: import the toolkit, say its version."""
 
 
-def check_workers(client, version: str, workers: list[str] | None = None) -> None:
-    """Every worker imports the toolkit, at ``version``.
+def check_workers(client, workers: list[str] | None = None) -> None:
+    """Every worker imports the toolkit, at this process's version.
 
     Raises
     ------
     ClusterFailure
         Naming the first worker that cannot (its address and the module it misses).
     """
+    from importlib.metadata import version as installed
+
+    version = installed(DISTRIBUTION)
     answers = client.run(eval, VERSION_PROBE, workers=workers, on_error="return")
     for worker, answer in sorted(answers.items()):
         if isinstance(answer, ModuleNotFoundError):

@@ -247,7 +247,7 @@ class ProcessPool(Executor):
             return list(self._pool.map(run_job_serial, chunks))
         except BrokenProcessPool as exc:
             raise ExecutorLost(f"a worker process of --workers {self.workers} died mid-run "
-                               f"(BrokenProcessPool: {str(exc).strip()[:120]})") from exc
+                               f"(BrokenProcessPool)") from exc
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)   # a broken pool returns at once
@@ -293,16 +293,16 @@ class DaskExecutor(Executor):
             if address.kind == "local":
                 self._cluster = distributed.LocalCluster(
                     n_workers=address.count, threads_per_worker=1, processes=True,
-                    host="127.0.0.1", silence_logs=40,
-                    dashboard_address="127.0.0.1:0" if dashboard else None)
+                    host="127.0.0.1", silence_logs=50,
+                    # the scheduler serves HTTP (health) even without a dashboard: on loopback,
+                    # a free port (no "8787 is already in use"); the dashboard only if asked
+                    dashboard_address="127.0.0.1:0", scheduler_kwargs={"dashboard": dashboard})
                 self._client = distributed.Client(self._cluster)
             else:
                 self._client = cluster.connect(address, timeout)
             self._address = address.text
             workers = cluster.await_workers(self._client, address.text, wait_workers, self._say)
-            from formation import __version__
-
-            cluster.check_workers(self._client, __version__, workers)
+            cluster.check_workers(self._client, workers)
             self._client.run(warm_worker)
         except BaseException:
             self.close()
@@ -334,8 +334,7 @@ class DaskExecutor(Executor):
             if any(future.status == "error" for future in futures):
                 raise                   # a task's own error (a plug-in's), not the cluster's
             raise ExecutorLost(f"lost the Dask scheduler {self._address} mid-run "
-                               f"({type(exc).__name__}: {str(exc).strip()[:120] or 'no message'})"
-                               ) from exc
+                               f"({type(exc).__name__})") from exc
         finally:
             self._client.cancel(futures)
 
