@@ -204,8 +204,9 @@ def _interrupted(stop) -> int:
     """SIGINT / SIGTERM stopped a study: the best so far, where it is, how to resume."""
     result = stop.result
     if result is None or result.best_design is None:
-        where = ("; the same command resumes" if stop.out is not None else "")
-        return _fail(f"{stop.what} before any evaluation{where}", stop.exit_code, stop)
+        if stop.signum is None:     # an executor lost outside a study's records (evaluate)
+            return _fail(stop.what, stop.exit_code, stop)
+        return _fail(f"{stop.what} before any evaluation", stop.exit_code, stop)
     design = ",".join(f"{x:.6g}" for x in result.best_design)
     where = (f"; written to {stop.out}/result.json and best.yaml; the same command resumes"
              if stop.out is not None else "; give --out DIR to keep the records and resume")

@@ -52,6 +52,29 @@ def test_a_bad_address_is_one_line_before_any_connection(address, why):
     assert time.monotonic() - start < 5
 
 
+def test_good_addresses_are_parsed_without_connecting():
+    from formation.execution.cluster import parse_scheduler
+
+    ipv6 = parse_scheduler("tcp://[::1]:8786")
+    assert (ipv6.kind, ipv6.host, ipv6.port) == ("tcp", "::1", 8786)
+    named = parse_scheduler(" tcp://scheduler.example:8786 ")
+    assert (named.host, named.port, named.text) == ("scheduler.example", 8786,
+                                                    "tcp://scheduler.example:8786")
+    local = parse_scheduler("local:3")
+    assert (local.kind, local.count) == ("local", 3)
+
+
+def test_a_lost_executor_is_an_interruption_that_exits_1():
+    import pickle
+
+    from formation.errors import ExecutorLost, StudyInterrupted
+
+    lost = pickle.loads(pickle.dumps(ExecutorLost("lost the Dask scheduler tcp://h:1 mid-run")))
+    assert isinstance(lost, StudyInterrupted) and not isinstance(lost, Exception)
+    assert (lost.exit_code, lost.name, lost.what) == (
+        1, "executor lost", "lost the Dask scheduler tcp://h:1 mid-run")
+
+
 def test_a_closed_port_is_one_line_at_once():
     port = _closed_port()
     start = time.monotonic()
