@@ -305,3 +305,41 @@ def test_workers_are_warmed_at_connect_and_said_so(scheduler):
                for line in lines), err
     assert any(line.startswith("formation: step loop ready on 1 worker") for line in lines), err
     assert json.loads(out)
+
+
+def test_a_lost_executor_keeps_the_records_and_the_same_study_resumes_exactly(tmp_path):
+    """ExecutorLost on the third batch: result.json and best.yaml as for Ctrl-C; resuming on a
+    working executor gives the rows of a study never interrupted."""
+    import csv
+
+    import formation
+    from formation.errors import ExecutorLost
+    from formation.execution.executors import InProcess
+    from formation.studies.optimisation_run import run_study
+
+    class Dies(InProcess):
+        calls = 0
+
+        def _map(self, chunks):
+            Dies.calls += 1
+            if Dies.calls == 3:
+                raise ExecutorLost("lost the Dask scheduler tcp://127.0.0.1:1 mid-run (test)")
+            return super()._map(chunks)
+
+    scenario = formation.load_scenario("paper", overrides={"objective.cap": 60.0})
+    out, whole = tmp_path / "lost", tmp_path / "whole"
+    with pytest.raises(ExecutorLost) as lost:
+        run_study(scenario, "ga", {"pop_size": 6}, 30, 1, out, executor=Dies())
+    summary = json.loads((out / "result.json").read_text())
+    assert summary["interrupted"] == "executor lost" and "(test)" in summary["reason"]
+    assert lost.value.result.evaluations == summary["evaluations"] > 0
+    assert formation.load_scenario(out / "best.yaml").design.initial.tolist() == \
+        summary["best_design"]
+    run_study(scenario, "ga", {"pop_size": 6}, 30, 1, out, executor=InProcess())
+    run_study(scenario, "ga", {"pop_size": 6}, 30, 1, whole, executor=InProcess())
+
+    def rows(path):
+        with open(path / "evaluations.csv", newline="", encoding="utf-8") as stream:
+            return [row[:-1] for row in csv.reader(stream)]     # without the wall time
+
+    assert rows(out) == rows(whole)
