@@ -331,12 +331,18 @@ class DaskExecutor(Executor):
         except ExecutorLost:
             raise
         except Exception as exc:
+            if type(exc).__name__ == "KilledWorker":     # workers died running one chunk
+                raise ExecutorLost(f"workers of {self._address} died running a chunk "
+                                   f"(KilledWorker: {_first_line(exc)[:120]})") from exc
             if any(future.status == "error" for future in futures):
                 raise                   # a task's own error (a plug-in's), not the cluster's
             raise ExecutorLost(f"lost the Dask scheduler {self._address} mid-run "
                                f"({type(exc).__name__})") from exc
         finally:
-            self._client.cancel(futures)
+            try:
+                self._client.cancel(futures)
+            except Exception:           # a lost scheduler: nothing to cancel there
+                pass
 
     def _await(self, futures) -> None:
         """Until every future is done; :class:`ExecutorLost` once no worker is left for
@@ -365,6 +371,11 @@ class DaskExecutor(Executor):
                     part.close()
                 except Exception:       # a lost scheduler cannot be told goodbye
                     pass
+
+
+def _first_line(exc: BaseException) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else "no message"
 
 
 def loop_state(job: Job) -> str:
