@@ -16,7 +16,11 @@ into chunks big enough to amortise transport and runs them
     (``pip install "formation-toolkit[dask]"``).
 
 A worker rebuilds the scenario from its plain tree once (cached by digest)
-and loads the compiled kernels once, when it starts. Each candidate is
+and loads the compiled kernels once, when it starts; :meth:`Executor.warm`
+builds a study's step loop on every Dask worker at connect (a worker that
+joins later builds it on its first chunk). A scheduler lost mid-run, or a
+dead pool process, raises :class:`~formation.errors.ExecutorLost` (a
+study's interruption: the best so far is kept). Each candidate is
 simulated on its own from its first step to its own stop, so a result never
 depends on which chunk, worker or thread ran it: every executor gives the
 same numbers bit for bit.
