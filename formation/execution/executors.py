@@ -242,7 +242,14 @@ class ProcessPool(Executor):
         self._pool = ProcessPoolExecutor(max_workers=workers, initializer=warm_worker,
                                          mp_context=multiprocessing.get_context("spawn"))
         # start every worker now (each loads the kernels once), not on the first batch
-        list(self._pool.map(_started, range(workers)))
+        from concurrent.futures.process import BrokenProcessPool
+
+        try:
+            list(self._pool.map(_started, range(workers)))
+        except BrokenProcessPool as exc:
+            self._pool.shutdown(wait=True, cancel_futures=True)
+            raise ExecutorLost(f"a worker process of --workers {workers} died while starting "
+                               f"(BrokenProcessPool)") from exc
 
     def _map(self, chunks):
         from concurrent.futures.process import BrokenProcessPool
