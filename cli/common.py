@@ -68,6 +68,30 @@ def load(scenario: str, overrides: tuple[str, ...] = ()):
     return load_scenario(scenario, overrides=list(overrides))
 
 
+def constraint_option(function):
+    """``--constraint METRIC>=VALUE`` (repeatable): a floor or ceiling on a metric, the same
+    spelling in ``optimize`` and ``pareto``."""
+    return click.option("--constraint", "constraints", multiple=True, metavar="METRIC>=VALUE",
+                        help="A floor or ceiling on a metric (e.g. min_obstacle_distance>=1.6), "
+                             "added to the scenario's objective.constraints. Repeatable.")(function)
+
+
+def with_constraints(loaded, scenario: str, overrides: tuple[str, ...], constraints) -> object:
+    """``loaded`` with ``--constraint`` items appended to its ``objective.constraints``
+    (reloaded through ``--set`` so the scenario validates them); ``loaded`` itself if none."""
+    import json
+
+    from formation.studies.pareto.study import parse_constraints
+
+    if not constraints:
+        return loaded
+    existing = list((loaded.tree.get("objective") or {}).get("constraints") or [])
+    added = [{"metric": b.metric, **({"min": b.min} if b.min is not None else {}),
+              **({"max": b.max} if b.max is not None else {})}
+             for b in parse_constraints(constraints, loaded)]
+    return load(scenario, (*overrides, f"objective.constraints={json.dumps(existing + added)}"))
+
+
 def echo_json(value) -> None:
     """Print ``value`` as one strict JSON document on stdout."""
     from formation.output import to_json

@@ -6,9 +6,10 @@ from pathlib import Path
 
 import click
 
-from formation.cli.common import (DEFAULT_SCENARIO, budget_option, echo_json, executor_options,
-                                  load, method_option, open_executor, option_option, parse_options,
-                                  prefilter_option, robust_options, set_option)
+from formation.cli.common import (DEFAULT_SCENARIO, budget_option, constraint_option, echo_json,
+                                  executor_options, load, method_option, open_executor,
+                                  option_option, parse_options, prefilter_option, robust_options,
+                                  set_option, with_constraints)
 from formation.cli.progress import Progress
 from formation.cli.validation import SEED
 
@@ -32,14 +33,15 @@ from formation.cli.validation import SEED
 @click.option("--validate-add", type=click.IntRange(min=1, max=1_000_000), default=None,
               metavar="M", help="With --validate: failed validation draws added per round "
                                 "(default 8).")
+@constraint_option
 @executor_options
 @set_option
 @click.option("--out", type=click.Path(file_okay=False, path_type=Path), default=None, metavar="DIR",
               help="Run directory: evaluations.csv, best.yaml, result.json (resumed if present).")
 @click.option("--json", "as_json", is_flag=True, help="Print the summary as one JSON object.")
 def optimize(scenario, method, budget, seed, options, prefilter, robust, draws, draw_seed,
-             max_failure_rate, tie_break, validate, validate_rounds, validate_add, workers,
-             scheduler, overrides, out, as_json):
+             max_failure_rate, tie_break, validate, validate_rounds, validate_add, constraints,
+             workers, scheduler, overrides, out, as_json):
     """Tune the design vector of SCENARIO (default: the bundled paper scenario).
 
     Every optimiser stops at the same evaluation budget; every evaluation is
@@ -55,11 +57,12 @@ def optimize(scenario, method, budget, seed, options, prefilter, robust, draws, 
       formation optimize paper --method ga --budget 10000 --out runs/ga
       formation optimize paper --method ga --budget 3000 --robust worst --draws 64 \\
         --set objective.failure=constraint --workers 2 --out runs/robust-ga
+      formation optimize paper --method de --constraint "min_obstacle_distance>=1.6"
     """
     from formation.studies.optimize import optimize as run_optimize
 
     validation = validation_option(validate, validate_rounds, validate_add)
-    loaded = load(scenario, overrides)
+    loaded = with_constraints(load(scenario, overrides), scenario, overrides, constraints)
     with open_executor(workers, scheduler, loaded) as executor, Progress(budget, method) as progress:
         study = run_optimize(loaded, method, budget, seed, parse_options(options), robust, draws,
                              draw_seed, max_failure_rate, prefilter, executor, out,

@@ -374,3 +374,21 @@ def test_with_model_leaves_the_original(paper):
     assert capped.model.settling_cap == 50.0
     assert paper.model.settling_cap != 50.0
     assert np.array_equal(capped.design.initial, paper.design.initial)
+
+
+def test_constraint_is_one_option_in_optimize_and_pareto():
+    """Issue 29: --constraint METRIC>=VALUE on both studies; in optimize it is the scenario's
+    objective.constraints (the same run as writing them with --set), added to any given."""
+    names = dict(commands())
+    assert "--constraint" in option_names(names["optimize"]) and "--constraint" in option_names(names["pareto"])
+    base = ("optimize", "paper", "--method", "random-search", "--budget", "12", "--json")
+    code, by_option, _ = run(*base, "--constraint", "min_obstacle_distance>=60",
+                             "--constraint", "final_leader_distance<=30")
+    assert code == 0
+    code, by_set, _ = run(*base, "--set", "objective.constraints=[{metric: min_obstacle_distance, "
+                                          "min: 60}, {metric: final_leader_distance, max: 30}]")
+    assert code == 0
+    strip = lambda text: {k: v for k, v in json.loads(text).items() if k != "wall_time"}  # noqa: E731
+    assert strip(by_option) == strip(by_set)
+    code, plain, _ = run(*base)
+    assert json.loads(plain)["feasible"] and not json.loads(by_option)["feasible"]  # 60 m: unmeetable
