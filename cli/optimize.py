@@ -107,6 +107,12 @@ def print_table(scenario, summary: dict) -> None:
                f"{_fmt(summary['best_objective'])} ({summary['method']}, seed {summary['seed']}, "
                f"{summary['evaluations']} evaluations, {summary['wall_time']:.1f} s, "
                f"{'feasible' if summary['feasible'] else 'NOT feasible'})")
+    reported = summary.get("reported")
+    if reported:
+        shown = {k: v for k, v in reported.items() if k != "minimised"}
+        click.echo("; ".join(f"{name} of that design: {_fmt(value)}" for name, value in shown.items())
+                   + f" (the scenario's own; {summary['method']} minimised {reported['minimised']}, "
+                     f"objective.smooth: auto)")
     robust = summary.get("robust")
     if robust:
         ties = f" (ties broken by the {robust['tie_break']})" if robust.get("tie_break") else ""

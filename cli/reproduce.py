@@ -50,7 +50,7 @@ def reproduce(scenario, ip_budget, ga_budget, seed, prefilter, overrides, out, a
     runs = []
     for method, budget in (("interior-point", ip_budget), ("ga", ga_budget)):
         with Progress(budget, method) as progress:
-            found, _ = run_study(loaded, method, {}, budget, seed,
+            found, problem = run_study(loaded, method, {}, budget, seed,
                                  out / method if out is not None else None, listeners=[progress],
                                  prefilter=prefilter)
         check = simulate(loaded, found.best_design).row(0)
@@ -58,6 +58,7 @@ def reproduce(scenario, ip_budget, ga_budget, seed, prefilter, overrides, out, a
         runs.append({"method": method, "budget": budget, "seed": seed, "prefilter": prefilter,
                      "evaluations": found.evaluations, "wall_time": found.wall_time,
                      "best_objective": found.best_objective, "best_design": found.best_design.tolist(),
+                     "minimised": problem.spec.metric,
                      "resimulated": check["settling_time"], "min_agent_distance": check["min_agent_distance"],
                      "against": published["label"] if published else None,
                      "published": published["published"].get("settling_time") if published else None})
@@ -101,6 +102,10 @@ def print_report(report: dict) -> None:
                       _cell(r["best_objective"], 1), _cell(r["resimulated"], 1),
                       f"{_cell(r['published'], 1)} ({r['against']})"))
     _print(table)
+    for r in report["optimisations"]:
+        if r["minimised"] != "settling_time":
+            click.echo(f"{r['method']} minimised {r['minimised']} (objective.smooth: auto, "
+                       f"docs/paper.md); re-simulated is the paper's settling time")
 
 
 def _print(rows) -> None:

@@ -135,10 +135,15 @@ class Optimiser(Component, ABC):
     sees_constraints : bool
         Handles ``problem.constrained`` constraints itself; otherwise it is
         given ``problem.merit`` (penalised) values.
+    gradient_based : bool
+        Follows finite-difference gradients: a study gives it a settling time continuous
+        in the design where the scenario's moves in whole steps
+        (:mod:`formation.studies.smooth`), and a ``rel_step`` option for it.
     """
 
     local: ClassVar[bool] = False
     sees_constraints: ClassVar[bool] = False
+    gradient_based: ClassVar[bool] = False
 
     @abstractmethod
     def search(self, problem: ProblemProtocol, x0: np.ndarray, budget: int, rng: np.random.Generator):

@@ -104,6 +104,7 @@ class InteriorPoint(Optimiser):
 
     local = True
     sees_constraints = True
+    gradient_based = True
     params = LOCAL_PARAMS + (
         REL_STEP,
         Param("initial_radius", "-", "initial trust-region radius (design units)", 1.0,
@@ -144,6 +145,7 @@ class SLSQP(Optimiser):
 
     local = True
     sees_constraints = True
+    gradient_based = True
     params = LOCAL_PARAMS + (REL_STEP,)
 
     def search(self, problem, x0, budget, rng):

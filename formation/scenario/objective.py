@@ -8,6 +8,8 @@ Example::
                                 # or constraint (failures and margins become g(x) <= 0)
       penalty: 1.0e10
       cap: null                 # s: stop a candidate once its settling time reaches this
+      smooth: auto              # gradient methods minimise the interpolated settling time
+                                # (off: the metric itself, with the design's fd_step)
       constraints:              # extra margins, g = floor - metric (min) or metric - ceiling (max)
         - {metric: min_obstacle_distance, min: 3.0}
       objectives: [settling_time, min_obstacle_distance]   # for `formation pareto`
@@ -38,6 +40,10 @@ FIELDS = (
     Param("penalty", "-", "objective of a failed run (penalty mode)", 1e10),
     Param("cap", "s", "stop a candidate once its settling time reaches this (null: never)", None,
           lower=0.0, lower_open=True, optional=True),
+    Param("smooth", "-", "auto: gradient-based optimisers minimise the paper's settling time "
+          "with its band crossings interpolated (interpolated_settling_time); off: the metric "
+          "itself, with the design's fd_step (the paper's MATLAB run)", "auto", kind="str",
+          choices=("auto", "off")),
 )
 ROBUST_FIELDS = (
     Param("statistic", "-", "worst, mean, quantile:Q or cvar:A of the metric over the draws",
@@ -86,6 +92,7 @@ class ObjectiveSpec:
     failure: str = "penalty"
     penalty: float = 1e10
     cap: float | None = None
+    smooth: str = "auto"
     constraints: tuple[Bound, ...] = field(default_factory=tuple)
     objectives: tuple[str, ...] = ("settling_time", "min_obstacle_distance")
     robust: RobustSpec | None = None

@@ -84,11 +84,26 @@ def _compare_runs(scenario, methods, budget, seeds, spec, prefilter, executor, o
                                         kind="compare")
             if listener is not None and hasattr(listener, "close"):
                 listener.close()
-            runs.append(result)
+            runs.append(_reported(scenario, spec, problem, result))
             rejected.append(problem.rejected)
         histories[name] = [r.history for r in runs]
         table.append({**_compare_row(name, runs), "rejected": int(np.mean(rejected))})
     return table, histories
+
+
+def _reported(scenario, spec, problem, result):
+    """``result`` with its best objective in the scenario's own metric: a gradient-based
+    method minimised the interpolated settling time (formation.studies.smooth), so its best
+    design is re-simulated for the table every method shares."""
+    import dataclasses
+
+    from formation.api import simulate
+
+    metric = (spec if spec is not None else scenario.objective).metric
+    if problem.spec.metric == metric:
+        return result
+    value = simulate(scenario, result.best_design).metrics[metric][0]
+    return dataclasses.replace(result, best_objective=float(value))
 
 
 def _compare_row(name: str, runs) -> dict:

@@ -139,7 +139,16 @@ def run_study(scenario, method: str, options: dict, budget: int, seed: int,
         SIGINT or SIGTERM; the best so far is in its ``result`` (and in
         ``out``'s result.json and best.yaml).
     """
-    optimiser = registry().get("optimisers", method)(**options)
+    import dataclasses
+
+    from formation.studies.smooth import SMOOTH_METRIC, smooth_study
+
+    optimiser_class = registry().get("optimisers", method)
+    scenario, options, smoothed = smooth_study(scenario, optimiser_class, options,
+                                               spec if spec is not None else scenario.objective)
+    if smoothed and spec is not None:
+        spec = dataclasses.replace(spec, metric=SMOOTH_METRIC)
+    optimiser = optimiser_class(**options)
     problem = Problem(scenario, budget=budget, spec=spec, listeners=list(listeners),
                       prefilter=make_prefilter(prefilter, scenario), executor=executor)
     run = RunDirectory(out) if out is not None else None

@@ -160,7 +160,14 @@ def optimize(scenario, method: str = "interior-point", budget: int = 300, seed: 
                                 listeners=list(listeners), prefilter=prefilter, spec=spec,
                                 executor=executor)
     robust = robust_summary(problem)   # before the initial point adds its simulations
+    given, scenario = scenario, problem.scenario   # the smooth objective's for a gradient method
     summary = summarise(scenario, method, seed, result, *initial_objective(scenario, problem))
+    if problem.spec.metric != spec.metric:     # formation.studies.smooth: report the scenario's
+        from formation.api import simulate
+
+        reported = simulate(given, result.best_design)
+        summary["reported"] = {spec.metric: float(reported.metrics[spec.metric][0]),
+                               "minimised": problem.spec.metric}
     summary["prefilter"] = {"name": prefilter, "rejected": problem.rejected,
                             "simulated": problem.evaluations - problem.rejected}
     summary["robust"] = robust
