@@ -19,7 +19,7 @@ import time
 
 import pytest
 
-from tests.cli_runner import assert_refused, run
+from cli_runner import assert_refused, run
 
 FORMATION = [sys.executable, "-m", "formation.cli.main"]
 
