@@ -115,7 +115,10 @@ def fly(scenario, design, vehicle, wind, aero, attitude_gain_scale, motor_speedu
                               inertia_scale=inertia_scale, position_gain_scale=position_gain_scale,
                               altitude=altitude, drag_feedforward=drag_feedforward,
                               disturbance_observer=disturbance_observer)
-    if draws is not None or draw_seed is not None:
+    if draws is None and (draw_seed is not None or jobs != 1):
+        raise click.BadParameter("only with --draws K (each flight takes minutes: say how many)",
+                                 param_hint="'--draw-seed'" if draw_seed is not None else "'--jobs'")
+    if draws is not None:
         _fly_draws(loaded, design, settings, draws, draw_seed, jobs, as_json, out)
         return
     result = fly_design(loaded, design, settings, record=out is not None)

@@ -223,6 +223,11 @@ def test_fly_draws_needs_an_uncertainty_section(tmp_path):
     assert_refused(("fly", "paper", "--draws", "2", "--set", "uncertainty=null"), "uncertainty")
 
 
+@pytest.mark.parametrize("args, option", [(("--draw-seed", "3"), "--draw-seed"), (("--jobs", "2"), "--jobs")])
+def test_draw_options_without_draws_are_refused(args, option):
+    assert_refused(("fly", "paper", *args), option)
+
+
 def test_the_disturbance_observer_rejects_a_wind_the_drag_model_does_not_know():
     """In a 3 m/s wind the drag feedforward (at ground speed) is wrong by the wind's drag; the
     observer's estimate of it brings the flight back to the point mass."""
