@@ -41,7 +41,9 @@ def reproduce(scenario, ip_budget, ga_budget, seed, prefilter, overrides, out, a
     from formation.errors import ScenarioError
     from formation.studies.optimisation_run import run_study
 
-    loaded = load(scenario, overrides)
+    from formation.studies.smooth import with_interpolated_metric
+
+    loaded = with_interpolated_metric(load(scenario, overrides))  # one step loop for every run
     if not loaded.references:
         raise ScenarioError("the scenario has no 'references' (published design vectors) to "
                             "reproduce", source=loaded.source)

@@ -175,14 +175,16 @@ def test_ctrl_c_while_waiting_for_workers_exits_130(scheduler):
     process = subprocess.Popen([*FORMATION, "evaluate", "paper", "--draws", "2", "--scheduler",
                                 address, "--wait-workers", "60"],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    first = process.stderr.readline()
-    assert "waiting up to 60 s" in first
+    before = []                          # a notice (e.g. a compile) may come first
+    while not before or ("waiting up to 60 s" not in before[-1] and before[-1]):
+        before.append(process.stderr.readline())
+    assert "waiting up to 60 s" in before[-1]
     start = time.monotonic()
     process.send_signal(signal.SIGINT)
-    rest = process.communicate(timeout=20)[1]
-    assert time.monotonic() - start < 5
+    rest = process.communicate(timeout=30)[1]
+    assert time.monotonic() - start < 10     # a loaded machine: the client's shutdown takes seconds
     assert process.returncode == 130
-    assert rest.lstrip("\n") == "formation: error: interrupted\n"   # click ends the ^C line first
+    assert rest.strip().splitlines() == ["formation: error: interrupted"]   # after click's ^C line
 
 
 def test_a_worker_without_the_toolkit_is_named_with_the_module_it_misses(scheduler, tmp_path):

@@ -112,7 +112,7 @@ COMMAND_LINES = [
     (["validate", "paper", "--set", "time.horizon=1e300"],
      "--set: time.horizon: expected at most 100,000,000 steps (horizon / dt), got 1e+301 (time.dt = 0.1)"),
     (["validate", "paper", "--set", "agents.count=1000000"],
-     "--set: agents.count: expected an integer in [1, 1000], got 1000000"),
+     "--set: agents.count: expected an integer in [1, 4096], got 1000000"),
     (["validate", "paper", "--set", f"time.dt={DEEP}"],
      "--set time.dt:1: YAML syntax error: exceeded maximum nesting depth"),
     (["validate", "paper", "--set", "time.dt=" + "[" * 80 + "]" * 80],

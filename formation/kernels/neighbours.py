@@ -34,6 +34,7 @@ import math
 import numpy as np
 
 from formation.kernels import kernel
+from formation.kernels.jit import STEP, compiled
 
 CELL_LIST_MIN_AGENTS = 256
 """Below this many agents a kernel visits every agent, and the loop every pair for the
@@ -65,7 +66,7 @@ def _bucket(cx, cy, cz, buckets):
     return key & (buckets - 1)
 
 
-@kernel
+@compiled(STEP)         # called, not inlined: one compiled copy for every caller
 def build_cells(positions, width, scratch, offset, min_agents):
     """Sort the agents (A, D) into the hashed grid of cells ``width`` wide, in ``scratch``.
 
@@ -107,7 +108,7 @@ def candidates_at(scratch, offset, agents, dim):
     return offset + 2 + int(scratch[offset + 1]) + agents + agents * dim
 
 
-@kernel
+@compiled(STEP)         # called, not inlined: one compiled copy for every caller
 def gather_cells(i, positions, scratch, offset):
     """Agent ``i``'s candidates (every other agent in the ``3^D`` cells round its own), in
     ascending order at :func:`candidates_at`; returns how many."""
@@ -148,7 +149,7 @@ def cell_list_floats(agents, dim):
     return 2 + buckets + agents + agents * dim + agents
 
 
-@kernel
+@compiled(STEP)         # called, not inlined: one compiled copy for every caller
 def _all_pairs_squared(r):
     smallest = np.inf      # sqrt is monotonic: the least square gives the least distance
     for i in range(r.shape[0]):
@@ -164,7 +165,7 @@ def _all_pairs_squared(r):
     return smallest
 
 
-@kernel
+@compiled(STEP)         # called, not inlined: one compiled copy for every caller
 def closest_squared(r, work, offset, min_agents):
     """The least squared distance between two of the agents ``r`` (A, D), exactly as the
     all-pairs loop gives it (``nan`` if any is), in O(A k) for ``min_agents`` or more.

@@ -32,6 +32,37 @@ SMOOTH_REL_STEP = 1e-4
 """Relative forward-difference step on the interpolated objective (measured: see above)."""
 
 
+def _metrics_with_interpolated(tree: dict) -> list:
+    """The tree's metrics (the defaults if it lists none) with ``interpolated-settling`` at
+    the settling metric's tolerance appended unless there."""
+    from formation.scenario.sections import default_metrics
+
+    metrics = tree.get("metrics")
+    if metrics is None:
+        metrics = [{"kind": kind} for kind in default_metrics()]
+    if not any(m == SMOOTH_KIND or (isinstance(m, dict) and m.get("kind") == SMOOTH_KIND)
+               for m in metrics):
+        tolerance = (tree.get("settling") or {}).get("tolerance", 0.05)
+        metrics = [*metrics, {"kind": SMOOTH_KIND, "tolerance": tolerance}]
+    return metrics
+
+
+def with_interpolated_metric(scenario):
+    """``scenario`` measuring ``interpolated_settling_time`` too (its objective unchanged), if
+    its settling metric is ``paper-settling``; else ``scenario``. A study that runs gradient
+    and other methods on it compiles one step loop, not two."""
+    from formation.scenario.loading import build
+
+    if (scenario.tree.get("settling") or {}).get("kind") != "paper-settling":
+        return scenario
+    tree = copy.deepcopy(scenario.tree)
+    metrics = _metrics_with_interpolated(tree)
+    if metrics == tree.get("metrics"):
+        return scenario
+    tree["metrics"] = metrics
+    return build(tree, scenario.source)
+
+
 def smooth_study(scenario, optimiser_class, options: dict, spec) -> tuple[object, dict, bool]:
     """``(scenario, options, smoothed)``: the scenario and options a study should run.
 
@@ -40,7 +71,6 @@ def smooth_study(scenario, optimiser_class, options: dict, spec) -> tuple[object
     ``auto``; otherwise ``scenario`` and ``options`` as given.
     """
     from formation.scenario.loading import build
-    from formation.scenario.sections import default_metrics
 
     tree = scenario.tree
     settling = tree.get("settling") or {}
@@ -49,13 +79,7 @@ def smooth_study(scenario, optimiser_class, options: dict, spec) -> tuple[object
             or settling.get("kind") != "paper-settling"):
         return scenario, options, False
     smooth_tree = copy.deepcopy(tree)
-    metrics = smooth_tree.get("metrics")
-    if metrics is None:
-        metrics = [{"kind": kind} for kind in default_metrics()]
-    if not any(m == SMOOTH_KIND or (isinstance(m, dict) and m.get("kind") == SMOOTH_KIND)
-               for m in metrics):
-        metrics = [*metrics, {"kind": SMOOTH_KIND, "tolerance": settling.get("tolerance", 0.05)}]
-    smooth_tree["metrics"] = metrics
+    smooth_tree["metrics"] = _metrics_with_interpolated(smooth_tree)
     smooth_tree.setdefault("objective", {})
     smooth_tree["objective"] = {**(smooth_tree["objective"] or {}), "metric": SMOOTH_METRIC}
     options = dict(options)
