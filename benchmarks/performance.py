@@ -251,6 +251,8 @@ def end_to_end(scenario, seed: int) -> dict:
     """Wall time of interior-point (300, from the initial point) and GA (10 000)."""
     out = {}
     for method, budget in (("interior-point", 300), ("ga", 10_000)):
+        # warm: a gradient method's study runs on the interpolated objective's own step loop
+        end_to_end_one(scenario, method, 8, seed)
         start = time.perf_counter()
         result, _ = end_to_end_one(scenario, method, budget, seed)
         out[method] = {"budget": budget, "evaluations": result.evaluations,
