@@ -172,9 +172,12 @@ def test_no_worker_is_said_and_bounded(scheduler):
 
 def test_ctrl_c_while_waiting_for_workers_exits_130(scheduler):
     address, _ = scheduler
+    # a terminal's Ctrl-C: SIGINT as the user's shell leaves it (the test process may have
+    # inherited it ignored, and a child keeps an ignored SIGINT ignored)
     process = subprocess.Popen([*FORMATION, "evaluate", "paper", "--draws", "2", "--scheduler",
                                 address, "--wait-workers", "60"],
-                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     before = []                          # a notice (e.g. a compile) may come first
     while not before or ("waiting up to 60 s" not in before[-1] and before[-1]):
         before.append(process.stderr.readline())
