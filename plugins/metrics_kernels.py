@@ -43,37 +43,32 @@ def velocity_error(velocities, leader_velocity, scratch, sum_workspace):
                 z = v[i, 2] - v[j, 2]
                 scratch[p + 2] = z * z
             p += dim
-    q = p
-    for i in range(n_agents):
+    spread = math.sqrt(0.0 + pairwise_sum(scratch, 0, p, sum_workspace))
+    return spread + _lag(v, vl, scratch, p, sum_workspace)
+
+
+@kernel
+def _lag(v, vl, scratch, start, sum_workspace):
+    """``sqrt(sum_i |v_i - v_vl|^2)`` with numpy's summation order, the squares written to
+    ``scratch`` from ``start``."""
+    dim = v.shape[1]
+    q = start
+    for i in range(v.shape[0]):
         x = v[i, 0] - vl[0]
         scratch[q] = x * x
         y = v[i, 1] - vl[1]
         scratch[q + 1] = y * y
-        if three:
+        if dim == 3:
             z = v[i, 2] - vl[2]
             scratch[q + 2] = z * z
         q += dim
-    spread = math.sqrt(0.0 + pairwise_sum(scratch, 0, p, sum_workspace))
-    return spread + math.sqrt(0.0 + pairwise_sum(scratch, p, q - p, sum_workspace))
+    return math.sqrt(0.0 + pairwise_sum(scratch, start, q - start, sum_workspace))
 
 
 @kernel
 def lag_error(velocities, leader_velocity, scratch, sum_workspace):
     """``leader_velocity_error`` with numpy's summation order (``scratch``: the lag squares)."""
-    v, vl = velocities, leader_velocity
-    n_agents, dim = v.shape
-    three = dim == 3
-    q = 0
-    for i in range(n_agents):
-        x = v[i, 0] - vl[0]
-        scratch[q] = x * x
-        y = v[i, 1] - vl[1]
-        scratch[q + 1] = y * y
-        if three:
-            z = v[i, 2] - vl[2]
-            scratch[q + 2] = z * z
-        q += dim
-    return math.sqrt(0.0 + pairwise_sum(scratch, 0, q, sum_workspace))
+    return _lag(velocities, leader_velocity, scratch, 0, sum_workspace)
 
 
 @kernel
